@@ -1,0 +1,1 @@
+//! The recorder: subscribes to every topic and writes MCAP at full rate.

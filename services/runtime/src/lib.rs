@@ -1,0 +1,1 @@
+//! Service runtime: iceoryx2 node per deployment prefix, real-time and lockstep cycle loops, heartbeats, signals, tracing and the deployment file.

@@ -1,0 +1,1 @@
+//! The safety service: heartbeat/freshness deadlines, safe hold (spools centred, relief minimum, enable line dropped), dead-node cleanup.
