@@ -1,0 +1,1 @@
+//! The documented CSV run-log format (columns with units): writer and tolerant reader.

@@ -1,0 +1,1 @@
+//! MCAP recording of the IPC topics (schemas included) and reading it back.
