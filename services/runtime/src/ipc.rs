@@ -1,0 +1,617 @@
+//! iceoryx2 for the HEnRE samples: one node per process under the deployment's prefix, typed
+//! inputs and outputs on the `topic::*` names.
+//!
+//! - Every publish-subscribe service is opened with the same settings ([`PortLimits`]): more
+//!   publishers/subscribers/nodes than the iceoryx2 defaults (2/8/20) so that a restarted process
+//!   reconnects while the ports of its dead predecessor still exist (the watchdog and the
+//!   launcher run dead-node cleanup), safe overflow (a slow reader never blocks a writer), and a
+//!   history of one sample so a late subscriber (e.g. a restarted service) gets the latest state.
+//! - [`Input`] keeps the last few samples in a ring. [`Input::get`] returns the newest one whose
+//!   tick is at most the cycle's tick minus the input's *lag* in lockstep (so that what a service
+//!   reads does not depend on how fast a peer is), and simply the newest one in real time.
+//! - [`MultiInput`] does the same per publishing service (heartbeats).
+//! - [`Tap`] hands every received sample to a callback (the recorder).
+//! - [`Output`] stamps each sample's header with a [`Stamper`] and sends a copy.
+//!
+//! Nothing here allocates after construction; hot-path errors carry only `&'static str`.
+
+use core::fmt::Debug;
+
+use henre_shared_types as st;
+use iceoryx2::config::Config;
+use iceoryx2::port::publisher::Publisher;
+use iceoryx2::port::subscriber::Subscriber;
+use iceoryx2::port::update_connections::UpdateConnections;
+use iceoryx2::prelude::*;
+use st::{SampleError, SampleHeader, ServiceId, Stamper};
+
+use crate::cycle::Tick;
+
+/// An IPC sample of `henre-shared-types`.
+pub trait Sample: Copy + Debug + Default + ZeroCopySend + 'static {
+    /// Type name used in logs and recordings.
+    const TYPE: &'static str;
+    fn header(&self) -> &SampleHeader;
+    fn header_mut(&mut self) -> &mut SampleHeader;
+    /// The sample's own validation (schema, finite, ranges).
+    fn check(&self) -> Result<(), SampleError>;
+}
+
+macro_rules! impl_sample {
+    ($($t:ident => $check:expr),* $(,)?) => {$(
+        impl Sample for st::$t {
+            const TYPE: &'static str = stringify!($t);
+            #[inline]
+            fn header(&self) -> &SampleHeader { &self.header }
+            #[inline]
+            fn header_mut(&mut self) -> &mut SampleHeader { &mut self.header }
+            #[inline]
+            fn check(&self) -> Result<(), SampleError> { ($check)(self) }
+        }
+    )*};
+}
+
+impl_sample! {
+    HapticCommand => st::HapticCommand::validate,
+    HapticFeedback => st::HapticFeedback::validate,
+    CylinderCommand => st::CylinderCommand::validate,
+    ValveCommand => st::ValveCommand::validate,
+    SensorFrame => st::SensorFrame::validate,
+    Heartbeat => st::Heartbeat::validate,
+    SafetyState => st::SafetyState::validate,
+    PlantInputs => st::PlantInputs::validate,
+    PlantTruth => |_: &st::PlantTruth| Ok(()),
+}
+
+/// An error of the IPC layer. Setup errors carry text; hot-path errors only static names.
+#[derive(Debug, thiserror::Error)]
+pub enum IpcError {
+    #[error("iceoryx2: {what} `{name}` failed: {message}")]
+    Setup { what: &'static str, name: String, message: String },
+    #[error("iceoryx2: receive on `{topic}` failed")]
+    Receive { topic: &'static str },
+    #[error("iceoryx2: send on `{topic}` failed")]
+    Send { topic: &'static str },
+}
+
+fn setup_err(what: &'static str, name: &str, e: impl Debug) -> IpcError {
+    IpcError::Setup { what, name: name.to_string(), message: format!("{e:?}") }
+}
+
+/// Port limits applied to every service (above the iceoryx2 defaults 2/8/20).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct PortLimits {
+    pub max_publishers: usize,
+    pub max_subscribers: usize,
+    pub max_nodes: usize,
+    /// Largest subscriber buffer any subscriber may ask for (the recorder's).
+    pub max_buffer: usize,
+    pub history: usize,
+}
+
+impl Default for PortLimits {
+    fn default() -> Self {
+        Self { max_publishers: 16, max_subscribers: 16, max_nodes: 40, max_buffer: 512, history: 1 }
+    }
+}
+
+/// Subscriber buffer of a control input (newest few samples).
+pub const INPUT_BUFFER: usize = 4;
+/// Samples an [`Input`] remembers.
+pub const RING: usize = 4;
+
+/// The iceoryx2 node of a process and the config (prefix, limits) it was created with.
+pub struct Ipc {
+    node: Node<ipc::Service>,
+    config: Config,
+    limits: PortLimits,
+}
+
+impl Ipc {
+    /// A node named `node_name` under `prefix`, optionally starting from an iceoryx2 config file.
+    pub fn new(prefix: &str, node_name: &str, config_file: Option<&std::path::Path>) -> Result<Self, IpcError> {
+        let mut config = match config_file {
+            Some(p) => {
+                let fp = FilePath::new(p.as_os_str().as_encoded_bytes())
+                    .map_err(|e| setup_err("config path", &p.display().to_string(), e))?;
+                Config::from_file(&fp).map_err(|e| setup_err("load config", &p.display().to_string(), e))?
+            }
+            None => Config::default(),
+        };
+        let limits = PortLimits::default();
+        config.global.prefix = FileName::new(prefix.as_bytes()).map_err(|e| setup_err("prefix", prefix, e))?;
+        let ps = &mut config.defaults.publish_subscribe;
+        ps.max_publishers = ps.max_publishers.max(limits.max_publishers);
+        ps.max_subscribers = ps.max_subscribers.max(limits.max_subscribers);
+        ps.max_nodes = ps.max_nodes.max(limits.max_nodes);
+        ps.subscriber_max_buffer_size = ps.subscriber_max_buffer_size.max(limits.max_buffer);
+        ps.publisher_history_size = ps.publisher_history_size.max(limits.history);
+        let ev = &mut config.defaults.event;
+        ev.max_nodes = ev.max_nodes.max(limits.max_nodes);
+        let name = NodeName::new(node_name).map_err(|e| setup_err("node name", node_name, e))?;
+        let node = NodeBuilder::new()
+            .name(&name)
+            .config(&config)
+            .signal_handling_mode(SignalHandlingMode::Disabled)
+            .create::<ipc::Service>()
+            .map_err(|e| setup_err("create node", node_name, e))?;
+        Ok(Self { node, config, limits })
+    }
+
+    /// The iceoryx2 config in use.
+    pub fn config(&self) -> &Config {
+        &self.config
+    }
+
+    /// The node.
+    pub fn node(&self) -> &Node<ipc::Service> {
+        &self.node
+    }
+
+    fn service<T: Sample>(
+        &self,
+        topic: &str,
+    ) -> Result<iceoryx2::service::port_factory::publish_subscribe::PortFactory<ipc::Service, T, ()>, IpcError> {
+        let name = ServiceName::new(topic).map_err(|e| setup_err("service name", topic, e))?;
+        let l = self.limits;
+        // A service being created by a peer at the same moment can report "in flux": retry.
+        let mut last = None;
+        for _ in 0..50 {
+            match self
+                .node
+                .service_builder(&name)
+                .publish_subscribe::<T>()
+                .max_publishers(l.max_publishers)
+                .max_subscribers(l.max_subscribers)
+                .max_nodes(l.max_nodes)
+                .subscriber_max_buffer_size(l.max_buffer)
+                .history_size(l.history)
+                .enable_safe_overflow(true)
+                .open_or_create()
+            {
+                Ok(s) => return Ok(s),
+                Err(e) => {
+                    last = Some(e);
+                    std::thread::sleep(std::time::Duration::from_millis(10));
+                }
+            }
+        }
+        Err(setup_err("open service", topic, last))
+    }
+
+    /// A control input on `topic` with the given lockstep lag (see [`Input`]).
+    pub fn input<T: Sample>(&self, topic: &'static str, lag: u64) -> Result<Input<T>, IpcError> {
+        let sub = self.subscriber::<T>(topic, INPUT_BUFFER)?;
+        Ok(Input { topic, sub, ring: Ring::new(), lag, trigger: false, awaited: false, received: 0 })
+    }
+
+    /// A per-source input for a topic with many publishers (heartbeats).
+    pub fn multi_input<T: Sample>(
+        &self,
+        topic: &'static str,
+        lag: u64,
+        buffer: usize,
+    ) -> Result<MultiInput<T>, IpcError> {
+        let sub = self.subscriber::<T>(topic, buffer.clamp(INPUT_BUFFER, self.limits.max_buffer))?;
+        Ok(MultiInput { topic, sub, rings: [Ring::new(); 8], lag, awaited_mask: 0, received: 0 })
+    }
+
+    /// A tap that sees every sample on `topic` (buffer up to [`PortLimits::max_buffer`]).
+    pub fn tap<T: Sample>(&self, topic: &'static str, buffer: usize) -> Result<Tap<T>, IpcError> {
+        let sub = self.subscriber::<T>(topic, buffer.clamp(1, self.limits.max_buffer))?;
+        Ok(Tap { topic, sub })
+    }
+
+    fn subscriber<T: Sample>(
+        &self,
+        topic: &'static str,
+        buffer: usize,
+    ) -> Result<Subscriber<ipc::Service, T, ()>, IpcError> {
+        let svc = self.service::<T>(topic)?;
+        svc.subscriber_builder()
+            .buffer_size(buffer)
+            .history_request(self.limits.history.min(buffer))
+            .create()
+            .map_err(|e| setup_err("create subscriber", topic, e))
+    }
+
+    /// An output on `topic` published as `source`.
+    pub fn output<T: Sample>(&self, topic: &'static str, source: ServiceId) -> Result<Output<T>, IpcError> {
+        let svc = self.service::<T>(topic)?;
+        let publisher = svc.publisher_builder().create().map_err(|e| setup_err("create publisher", topic, e))?;
+        Ok(Output { topic, publisher, stamper: Stamper::new(source) })
+    }
+
+    /// Remove the resources of dead nodes of this prefix (not for the 1 kHz path: file I/O).
+    /// Returns (cleaned, failed).
+    pub fn cleanup_dead_nodes(&self) -> (u64, u64) {
+        let s = self.node.try_cleanup_dead_nodes();
+        (s.cleanups, s.failed_cleanups)
+    }
+}
+
+/// A fixed ring of the newest samples of one publisher (newest at `head`).
+#[derive(Clone, Copy)]
+pub struct Ring<T: Copy + Default> {
+    items: [T; RING],
+    len: usize,
+    head: usize,
+}
+
+impl<T: Sample> Ring<T> {
+    fn new() -> Self {
+        Self { items: [T::default(); RING], len: 0, head: 0 }
+    }
+
+    #[inline]
+    fn push(&mut self, v: T) {
+        self.head = (self.head + 1) % RING;
+        self.items[self.head] = v;
+        self.len = (self.len + 1).min(RING);
+    }
+
+    /// Newest sample with `tick <= cap`.
+    #[inline]
+    pub fn newest_at_most(&self, cap: u64) -> Option<&T> {
+        (0..self.len).map(|i| &self.items[(self.head + RING - i) % RING]).find(|s| s.header().tick <= cap)
+    }
+
+    /// Newest sample.
+    #[inline]
+    pub fn newest(&self) -> Option<&T> {
+        if self.len == 0 { None } else { Some(&self.items[self.head]) }
+    }
+
+    /// Smallest tick greater than `after` among the remembered samples.
+    #[inline]
+    fn next_tick_after(&self, after: u64) -> Option<u64> {
+        (0..self.len).map(|i| self.items[(self.head + RING - i) % RING].header().tick).filter(|&t| t > after).min()
+    }
+
+    #[inline]
+    fn newest_tick(&self) -> Option<u64> {
+        self.newest().map(|s| s.header().tick)
+    }
+
+    fn clear(&mut self) {
+        self.len = 0;
+    }
+}
+
+/// Something a cycle can wait for (see [`crate::cycle::Cycle::next`]).
+pub trait Awaitable {
+    /// Drain newly arrived samples.
+    fn poll(&mut self) -> Result<(), IpcError>;
+    /// Whether the input required for tick `k` is present.
+    fn satisfied(&self, k: u64) -> bool;
+    /// Lockstep trigger: the tick after `after` this input announces, if any.
+    fn trigger_after(&self, after: u64) -> Option<u64>;
+    /// Whether this input is the lockstep clock of its service.
+    fn is_trigger(&self) -> bool;
+    /// Topic, for stall diagnostics.
+    fn topic(&self) -> &'static str;
+}
+
+/// A control input: the newest few samples of one topic.
+///
+/// *Lag* (lockstep): at tick `k` the input is satisfied when it holds a sample of tick ≥ `k − lag`
+/// and [`Input::get`] returns the newest sample of tick ≤ `k − lag`. Inputs computed from the same
+/// tick's sensors have lag 0; feedback from the previous cycle (and the plant's inputs) lag 1.
+/// Requirements for ticks < 1 are always satisfied (the first lockstep tick is 1).
+pub struct Input<T: Sample> {
+    topic: &'static str,
+    sub: Subscriber<ipc::Service, T, ()>,
+    ring: Ring<T>,
+    lag: u64,
+    trigger: bool,
+    awaited: bool,
+    received: u64,
+}
+
+impl<T: Sample> Input<T> {
+    /// Mark as the lockstep clock of this service: its tick defines the service's tick.
+    pub fn trigger(mut self) -> Self {
+        self.trigger = true;
+        self.awaited = true;
+        self
+    }
+
+    /// Mark as awaited: the cycle waits (bounded) for this input each tick.
+    pub fn awaited(mut self) -> Self {
+        self.awaited = true;
+        self
+    }
+
+    /// Drain the subscriber into the ring. Returns how many samples arrived.
+    #[inline]
+    pub fn poll(&mut self) -> Result<usize, IpcError> {
+        let mut n = 0;
+        loop {
+            match self.sub.receive() {
+                Ok(Some(s)) => {
+                    self.ring.push(*s.payload());
+                    n += 1;
+                }
+                Ok(None) => break,
+                Err(_) => return Err(IpcError::Receive { topic: self.topic }),
+            }
+        }
+        self.received += n as u64;
+        Ok(n)
+    }
+
+    /// The sample to use at `tick` (see the type docs).
+    #[inline]
+    pub fn get(&self, tick: &Tick) -> Option<&T> {
+        self.ring.newest_at_most(tick.input_cap(self.lag))
+    }
+
+    /// The newest sample regardless of tick.
+    #[inline]
+    pub fn newest(&self) -> Option<&T> {
+        self.ring.newest()
+    }
+
+    /// Samples received since start.
+    pub fn received(&self) -> u64 {
+        self.received
+    }
+
+    /// Forget remembered samples.
+    pub fn clear(&mut self) {
+        self.ring.clear();
+    }
+
+    pub fn lag(&self) -> u64 {
+        self.lag
+    }
+}
+
+impl<T: Sample> Awaitable for Input<T> {
+    #[inline]
+    fn poll(&mut self) -> Result<(), IpcError> {
+        Input::poll(self).map(|_| ())
+    }
+    #[inline]
+    fn satisfied(&self, k: u64) -> bool {
+        if !self.awaited || k <= self.lag {
+            return true;
+        }
+        self.ring.newest_tick().is_some_and(|t| t >= k - self.lag)
+    }
+    #[inline]
+    fn trigger_after(&self, after: u64) -> Option<u64> {
+        self.ring.next_tick_after(after)
+    }
+    fn is_trigger(&self) -> bool {
+        self.trigger
+    }
+    fn topic(&self) -> &'static str {
+        self.topic
+    }
+}
+
+/// Per-source input for a topic with one publisher per service (heartbeats).
+pub struct MultiInput<T: Sample> {
+    topic: &'static str,
+    sub: Subscriber<ipc::Service, T, ()>,
+    rings: [Ring<T>; 8],
+    lag: u64,
+    awaited_mask: u32,
+    received: u64,
+}
+
+impl<T: Sample> MultiInput<T> {
+    /// Await the sources in `mask` ([`ServiceId::bit`]s) each tick with this input's lag.
+    pub fn set_awaited(&mut self, mask: u32) {
+        self.awaited_mask = mask;
+    }
+
+    /// Change the lag (e.g. the recorder window of the plant).
+    pub fn set_lag(&mut self, lag: u64) {
+        self.lag = lag;
+    }
+
+    /// Drain the subscriber. Samples with an unknown source are dropped (and counted as returned
+    /// second value).
+    #[inline]
+    pub fn poll(&mut self) -> Result<(usize, usize), IpcError> {
+        let (mut n, mut bad) = (0, 0);
+        loop {
+            match self.sub.receive() {
+                Ok(Some(s)) => {
+                    let v = *s.payload();
+                    match ServiceId::from_u32(v.header().source) {
+                        Some(id) => {
+                            self.rings[id as usize].push(v);
+                            n += 1;
+                        }
+                        None => bad += 1,
+                    }
+                }
+                Ok(None) => break,
+                Err(_) => return Err(IpcError::Receive { topic: self.topic }),
+            }
+        }
+        self.received += n as u64;
+        Ok((n, bad))
+    }
+
+    /// The sample of `source` to use at `tick`.
+    #[inline]
+    pub fn get(&self, source: ServiceId, tick: &Tick) -> Option<&T> {
+        self.rings[source as usize].newest_at_most(tick.input_cap(self.lag))
+    }
+
+    /// The newest sample of `source`.
+    #[inline]
+    pub fn newest(&self, source: ServiceId) -> Option<&T> {
+        self.rings[source as usize].newest()
+    }
+
+    /// Mask of the sources seen at least once.
+    pub fn seen_mask(&self) -> u32 {
+        ServiceId::ALL.iter().filter(|s| self.rings[**s as usize].len > 0).fold(0, |m, s| m | s.bit())
+    }
+
+    /// Forget everything remembered of `source` (e.g. after it restarted).
+    pub fn clear(&mut self, source: ServiceId) {
+        self.rings[source as usize].clear();
+    }
+}
+
+impl<T: Sample> Awaitable for MultiInput<T> {
+    #[inline]
+    fn poll(&mut self) -> Result<(), IpcError> {
+        MultiInput::poll(self).map(|_| ())
+    }
+    #[inline]
+    fn satisfied(&self, k: u64) -> bool {
+        if k <= self.lag {
+            return true;
+        }
+        ServiceId::ALL
+            .iter()
+            .filter(|s| self.awaited_mask & s.bit() != 0)
+            .all(|s| self.rings[*s as usize].newest_tick().is_some_and(|t| t >= k - self.lag))
+    }
+    fn trigger_after(&self, _after: u64) -> Option<u64> {
+        None
+    }
+    fn is_trigger(&self) -> bool {
+        false
+    }
+    fn topic(&self) -> &'static str {
+        self.topic
+    }
+}
+
+/// Sees every sample of a topic (the recorder).
+pub struct Tap<T: Sample> {
+    topic: &'static str,
+    sub: Subscriber<ipc::Service, T, ()>,
+}
+
+impl<T: Sample> Tap<T> {
+    /// Hand every pending sample to `f`. Returns how many.
+    pub fn drain(&mut self, mut f: impl FnMut(&T)) -> Result<usize, IpcError> {
+        let mut n = 0;
+        loop {
+            match self.sub.receive() {
+                Ok(Some(s)) => {
+                    f(s.payload());
+                    n += 1;
+                }
+                Ok(None) => return Ok(n),
+                Err(_) => return Err(IpcError::Receive { topic: self.topic }),
+            }
+        }
+    }
+
+    pub fn topic(&self) -> &'static str {
+        self.topic
+    }
+}
+
+/// A typed publisher that stamps headers.
+pub struct Output<T: Sample> {
+    topic: &'static str,
+    publisher: Publisher<ipc::Service, T, ()>,
+    stamper: Stamper,
+}
+
+impl<T: Sample> Output<T> {
+    /// Stamp `sample` as the next sample of this output at `tick` (stamp = the deployment clock
+    /// now) with `origin_ns` (the sensor frame it was computed from) and send it.
+    #[inline]
+    pub fn publish(&mut self, sample: &mut T, tick: &Tick, origin_ns: u64) -> Result<(), IpcError> {
+        self.stamper.stamp(sample.header_mut(), tick.k, tick.now_ns(), origin_ns);
+        self.send_raw(sample)
+    }
+
+    /// Send `sample` exactly as given (header untouched): test helpers and re-publishers.
+    #[inline]
+    pub fn send_raw(&self, sample: &T) -> Result<(), IpcError> {
+        self.publisher.send_copy(*sample).map(|_| ()).map_err(|_| IpcError::Send { topic: self.topic })
+    }
+
+    /// Deliver history to subscribers that connected since the last send.
+    pub fn update_connections(&self) {
+        let _ = self.publisher.update_connections();
+    }
+
+    /// Sequence number of the last published sample.
+    pub fn last_seq(&self) -> u64 {
+        self.stamper.last_seq()
+    }
+
+    pub fn topic(&self) -> &'static str {
+        self.topic
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::cycle::Tick;
+    use st::{CylinderCommand, Heartbeat, topic};
+
+    fn prefix(tag: &str) -> String {
+        format!("henre_rt_{tag}_{}_", std::process::id())
+    }
+
+    #[test]
+    fn output_to_input_with_lockstep_cap() {
+        let ipc = Ipc::new(&prefix("io"), "test", None).expect("node");
+        let mut out = ipc.output::<CylinderCommand>(topic::CYLINDER_COMMAND, ServiceId::Planner).expect("pub");
+        let mut inp = ipc.input::<CylinderCommand>(topic::CYLINDER_COMMAND, 1).expect("sub").awaited();
+        for k in 1..=3u64 {
+            let mut c = CylinderCommand::default();
+            c.position[0] = k as f64;
+            out.publish(&mut c, &Tick::lockstep(k, 1_000_000), 0).expect("send");
+        }
+        assert_eq!(inp.poll().expect("poll"), 3);
+        // lag 1 at tick 3 → the sample of tick 2
+        let t3 = Tick::lockstep(3, 1_000_000);
+        let s = inp.get(&t3).expect("sample");
+        assert_eq!((s.header.tick, s.header.seq, s.position[0]), (2, 2, 2.0));
+        assert_eq!(s.header.stamp_ns, 2_000_000);
+        assert!(Awaitable::satisfied(&inp, 4));
+        assert!(!Awaitable::satisfied(&inp, 5));
+        assert_eq!(Awaitable::trigger_after(&inp, 1), Some(2));
+        // real time: the newest regardless of tick
+        let rt = Tick::realtime(1, 1_000_000, 0);
+        assert_eq!(inp.get(&rt).map(|s| s.header.tick), Some(3));
+    }
+
+    #[test]
+    fn multi_input_tracks_sources() {
+        let ipc = Ipc::new(&prefix("multi"), "test", None).expect("node");
+        let mut a = ipc.output::<Heartbeat>(topic::HEARTBEAT, ServiceId::Planner).expect("pub");
+        let mut b = ipc.output::<Heartbeat>(topic::HEARTBEAT, ServiceId::Supervisor).expect("pub");
+        let mut hb = ipc.multi_input::<Heartbeat>(topic::HEARTBEAT, 1, 64).expect("sub");
+        hb.set_awaited(ServiceId::Planner.bit() | ServiceId::Supervisor.bit());
+        a.publish(&mut Heartbeat::default(), &Tick::lockstep(5, 1_000_000), 0).expect("send");
+        hb.poll().expect("poll");
+        assert!(!Awaitable::satisfied(&hb, 6), "supervisor missing");
+        b.publish(&mut Heartbeat::default(), &Tick::lockstep(5, 1_000_000), 0).expect("send");
+        hb.poll().expect("poll");
+        assert!(Awaitable::satisfied(&hb, 6));
+        assert_eq!(hb.seen_mask(), ServiceId::Planner.bit() | ServiceId::Supervisor.bit());
+        let mut bad = Heartbeat::default();
+        bad.header.source = 77;
+        a.send_raw(&bad).expect("send");
+        assert_eq!(hb.poll().expect("poll"), (0, 1));
+    }
+
+    #[test]
+    fn late_subscriber_gets_history() {
+        let ipc = Ipc::new(&prefix("hist"), "test", None).expect("node");
+        let mut out = ipc.output::<Heartbeat>(topic::HEARTBEAT, ServiceId::Haptic).expect("pub");
+        out.publish(&mut Heartbeat::default(), &Tick::lockstep(0, 1_000_000), 0).expect("send");
+        let mut late = ipc.multi_input::<Heartbeat>(topic::HEARTBEAT, 0, 16).expect("sub");
+        out.update_connections();
+        late.poll().expect("poll");
+        assert_eq!(late.seen_mask(), ServiceId::Haptic.bit());
+    }
+}
