@@ -473,13 +473,16 @@ mod tests {
         CycleTiming { mode, period_ns: 1_000_000, phase_ns: 0, spin_ns: 200_000, stall_ns: 50_000_000 }
     }
 
-    fn ipc(tag: &str) -> Ipc {
-        Ipc::new(&format!("henre_cy_{tag}_{}_", std::process::id()), "test", None).expect("node")
+    /// The prefix guard comes first so it is dropped after the node.
+    fn ipc(tag: &str) -> (crate::ipc::ScopedPrefix, Ipc) {
+        let p = crate::ipc::ScopedPrefix::new(tag);
+        let ipc = Ipc::new(p.as_str(), "test", None).expect("node");
+        (p, ipc)
     }
 
     #[test]
     fn realtime_cycles_are_consecutive_and_on_the_boundary() {
-        let ipc = ipc("rt");
+        let (_prefix, ipc) = ipc("rt");
         let mut c =
             Cycle::new(&ipc, ServiceId::Watchdog, timing(ClockMode::Realtime), StopFlag::new(), Telemetry::default())
                 .expect("cycle");
@@ -502,7 +505,7 @@ mod tests {
 
     #[test]
     fn lockstep_follower_takes_the_trigger_tick_and_stalls_without_it() {
-        let ipc = ipc("ls");
+        let (_prefix, ipc) = ipc("ls");
         let stop = StopFlag::new();
         let mut c =
             Cycle::new(&ipc, ServiceId::ValveIo, timing(ClockMode::Lockstep), stop.clone(), Telemetry::default())
@@ -528,7 +531,7 @@ mod tests {
 
     #[test]
     fn lockstep_clock_source_waits_for_lagged_inputs() {
-        let ipc = ipc("src");
+        let (_prefix, ipc) = ipc("src");
         let mut c =
             Cycle::new(&ipc, ServiceId::SimPlant, timing(ClockMode::Lockstep), StopFlag::new(), Telemetry::default())
                 .expect("cycle");
@@ -546,7 +549,7 @@ mod tests {
 
     #[test]
     fn realtime_overrun_counts_misses() {
-        let ipc = ipc("miss");
+        let (_prefix, ipc) = ipc("miss");
         let mut c =
             Cycle::new(&ipc, ServiceId::Planner, timing(ClockMode::Realtime), StopFlag::new(), Telemetry::default())
                 .expect("cycle");

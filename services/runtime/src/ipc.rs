@@ -230,6 +230,39 @@ impl Ipc {
     }
 }
 
+/// A unique iceoryx2 prefix for one test or one run, cleaned up when dropped: dead nodes of the
+/// prefix are removed and then its persistent global management segment (a 16-byte file per
+/// prefix that iceoryx2 otherwise leaves behind). Drop it only after every process that used
+/// the prefix has exited.
+pub struct ScopedPrefix {
+    prefix: String,
+}
+
+impl ScopedPrefix {
+    /// `henre_<tag>_<pid>_<n>_`.
+    pub fn new(tag: &str) -> Self {
+        static N: std::sync::atomic::AtomicU32 = std::sync::atomic::AtomicU32::new(0);
+        let n = N.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+        Self { prefix: format!("henre_{tag}_{}_{n}_", std::process::id()) }
+    }
+
+    pub fn as_str(&self) -> &str {
+        &self.prefix
+    }
+}
+
+impl Drop for ScopedPrefix {
+    fn drop(&mut self) {
+        if let Ok(ipc) = Ipc::new(&self.prefix, "cleanup", None) {
+            ipc.cleanup_dead_nodes();
+            let config = ipc.config().clone();
+            drop(ipc);
+            // SAFETY: the owner of the prefix guarantees that no process uses it any more.
+            let _ = unsafe { iceoryx2::testing::remove_global_mgmt_segment::<ipc::Service>(&config) };
+        }
+    }
+}
+
 /// A fixed ring of the newest samples of one publisher (newest at `head`).
 #[derive(Clone, Copy)]
 pub struct Ring<T: Copy + Default> {
@@ -556,13 +589,14 @@ mod tests {
     use crate::cycle::Tick;
     use st::{CylinderCommand, Heartbeat, topic};
 
-    fn prefix(tag: &str) -> String {
-        format!("henre_rt_{tag}_{}_", std::process::id())
+    fn prefix(tag: &str) -> ScopedPrefix {
+        ScopedPrefix::new(tag)
     }
 
     #[test]
     fn output_to_input_with_lockstep_cap() {
-        let ipc = Ipc::new(&prefix("io"), "test", None).expect("node");
+        let p = prefix("io");
+        let ipc = Ipc::new(p.as_str(), "test", None).expect("node");
         let mut out = ipc.output::<CylinderCommand>(topic::CYLINDER_COMMAND, ServiceId::Planner).expect("pub");
         let mut inp = ipc.input::<CylinderCommand>(topic::CYLINDER_COMMAND, 1).expect("sub").awaited();
         for k in 1..=3u64 {
@@ -586,7 +620,8 @@ mod tests {
 
     #[test]
     fn multi_input_tracks_sources() {
-        let ipc = Ipc::new(&prefix("multi"), "test", None).expect("node");
+        let p = prefix("multi");
+        let ipc = Ipc::new(p.as_str(), "test", None).expect("node");
         let mut a = ipc.output::<Heartbeat>(topic::HEARTBEAT, ServiceId::Planner).expect("pub");
         let mut b = ipc.output::<Heartbeat>(topic::HEARTBEAT, ServiceId::Supervisor).expect("pub");
         let mut hb = ipc.multi_input::<Heartbeat>(topic::HEARTBEAT, 1, 64).expect("sub");
@@ -606,7 +641,8 @@ mod tests {
 
     #[test]
     fn late_subscriber_gets_history() {
-        let ipc = Ipc::new(&prefix("hist"), "test", None).expect("node");
+        let p = prefix("hist");
+        let ipc = Ipc::new(p.as_str(), "test", None).expect("node");
         let mut out = ipc.output::<Heartbeat>(topic::HEARTBEAT, ServiceId::Haptic).expect("pub");
         out.publish(&mut Heartbeat::default(), &Tick::lockstep(0, 1_000_000), 0).expect("send");
         let mut late = ipc.multi_input::<Heartbeat>(topic::HEARTBEAT, 0, 16).expect("sub");

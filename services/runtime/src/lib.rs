@@ -46,7 +46,7 @@ pub use cycle::{Cycle, CycleTiming, StopFlag, Tick};
 pub use deployment::{
     ClockMode, ConfigError, Deployment, DeploymentFile, Section, Timing, check_range, service_from_name,
 };
-pub use ipc::{Awaitable, Input, Ipc, IpcError, MultiInput, Output, Sample, Tap};
+pub use ipc::{Awaitable, Input, Ipc, IpcError, MultiInput, Output, Sample, ScopedPrefix, Tap};
 pub use telemetry::{Counter, Telemetry};
 
 use henre_shared_types::ServiceId;
