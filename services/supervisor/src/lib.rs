@@ -7,9 +7,12 @@
 //! `src/main.rs`.
 
 pub mod compensator;
+pub mod config;
 pub mod dead_zone;
 pub mod flow_limiter;
 pub mod load_sense;
+pub mod loop_analysis;
+pub mod relief_map;
 pub mod state_filter;
 pub mod tustin;
 pub mod vel2flow;

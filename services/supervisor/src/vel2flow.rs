@@ -42,8 +42,8 @@ impl CylinderAreas {
 pub enum Vel2Flow {
     /// One cylinder, rate in m/s.
     Cylinder(CylinderAreas),
-    /// Twin swing cylinders of equal size, rate in rad/s; needs the swing Jacobian per cycle.
-    Swing(CylinderAreas),
+    /// Twin swing cylinders `[a, b]`, rate in rad/s; needs the swing Jacobian per cycle.
+    Swing([CylinderAreas; 2]),
 }
 
 impl Vel2Flow {
@@ -53,8 +53,8 @@ impl Vel2Flow {
     pub fn flow(&self, rate: f64, dy_dtheta: (f64, f64)) -> f64 {
         match self {
             Vel2Flow::Cylinder(a) => a.flow_for_velocity(rate),
-            Vel2Flow::Swing(a) => {
-                let q = a.pump_flow(dy_dtheta.0 * rate) + a.pump_flow(dy_dtheta.1 * rate);
+            Vel2Flow::Swing([a, b]) => {
+                let q = a.pump_flow(dy_dtheta.0 * rate) + b.pump_flow(dy_dtheta.1 * rate);
                 if rate >= 0.0 { q } else { -q }
             }
         }
@@ -95,7 +95,7 @@ mod tests {
     #[test]
     fn swing_sums_both_cylinders_growing_chambers() {
         let a = CylinderAreas { cap_m2: 3.2e-3, rod_m2: 2.4e-3 };
-        let v2f = Vel2Flow::Swing(a);
+        let v2f = Vel2Flow::Swing([a, a]);
         let j = (0.12, -0.10);
         // ω > 0: cylinder a extends (cap fed), b retracts (rod fed).
         let q = v2f.flow(0.5, j);
