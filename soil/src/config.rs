@@ -117,15 +117,15 @@ impl Default for ImpedanceConfig {
     fn default() -> Self {
         Self {
             delta_rad: 0.425,
-            stiffness_n_per_m: 1.5e5,
-            rot_stiffness_nm_per_rad: 4.0e3,
+            stiffness_n_per_m: 1.0e5,
+            rot_stiffness_nm_per_rad: 8.0e3,
             damping_t_ns_per_m3: 3.0e4,
             damping_n_ns_per_m3: 6.0e4,
-            damping_alpha_nms_per_m2: 4.0e3,
+            damping_alpha_nms_per_m2: 5.0e3,
             damping_swing_ns_per_m3: 6.0e4,
             shear_strength_pa: 4.0e4,
             t_rt_s: 0.1,
-            t_rn_s: 0.4,
+            t_rn_s: 0.3,
             t_alpha_s: 0.2,
         }
     }
