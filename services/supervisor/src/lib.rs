@@ -14,5 +14,11 @@ pub mod load_sense;
 pub mod loop_analysis;
 pub mod relief_map;
 pub mod state_filter;
+pub mod supervisor;
 pub mod tustin;
+pub mod valve_map;
 pub mod vel2flow;
+
+pub use config::{RegulatorMode, SupervisorConfig, SupervisorConfigError};
+pub use relief_map::{ReliefGrid, ReliefMap, ReliefPoint};
+pub use supervisor::{CycleTrace, FaultCounts, Supervisor, SupervisorError};

@@ -1,0 +1,391 @@
+//! The supervisor: four actuator controllers (Fig. 4.29–4.30), the shared flow limiter
+//! (§4.3.3), electronic load sensing with the MWMF (§4.3.4) and the relief-valve map, stepped
+//! once per 1 kHz cycle with a [`SensorFrame`] and a [`CylinderCommand`].
+//!
+//! Per actuator i (`[swing, boom, stick, bucket]`; swing in joint space θ1, the others in
+//! cylinder space y2–y4):
+//! 1. y_f, v_f from the state filter G_f (Eq. 4.53–4.54) on the measured position;
+//! 2. v_dc = v_d + K_p (y_d − y) in `Position` mode (Eq. 4.49), v_d in `Rate` mode, 0 in
+//!    `Hold`; saturated at `max_speed`;
+//! 3. v*_dc from the input dead-zone (Eq. 4.56);
+//! 4. Q_req = vel2flow(v*_dc) (cap or rod area; swing through both cylinders' ∂y/∂θ1);
+//! 5. γ = flow limiter(Q_req, Q_pump) shared by all four; Q_cmd = γ Q_req;
+//! 6. e_Q = Q_cmd − vel2flow(v_f); Q_in = Q_cmd + G_CQ e_Q (Eq. 4.55) within the
+//!    direction-dependent anti-windup limits; P-only when K_Q = 0;
+//! 7. spool voltage from Q_in through the machine's valve characteristic (inverse dead band).
+//!
+//! Pressure: P_LSi from the sign of v*_dc and the port pressures, P_sd,raw = max P_LSi, MWMF,
+//! fall-rate limit, + margin, clamp to [floor, max]; V_p from the relief map at Q_min. Under
+//! hydro-mechanical LS the relief voltage is at its maximum (no request); under constant
+//! pressure P_sd is the configured constant.
+//!
+//! Output fields: `p_sd_raw_pa` = max P_LSi (no margin, Fig. 4.21's P_sd); `p_sd_mwmf_pa` = the
+//! supply pressure actually requested (after MWMF, rate limit, margin, clamp; the constant in
+//! constant-pressure mode; 0 under hydro-mechanical LS); `flow_command_m3s` = Q_cmd (after γ).
+//! The swing section's port A (`cap_pressure_pa[0]`) is the one fed for θ̇1 > 0.
+//!
+//! Safety: an invalid frame or command (schema, NaN in a channel the supervisor uses, a channel
+//! it needs not flagged valid, an unknown mode, |v_d| beyond `max_speed`) yields the neutral
+//! command (spools centred, relief at its minimum), a counted fault and a bumpless
+//! re-initialisation from the next valid frame. With the PVE enable line open (valves unpowered)
+//! the output is neutral and the controllers are held reset — integrators cannot wind up
+//! against a machine that cannot move — without counting a fault. `step` never panics and never
+//! allocates.
+
+use henre_machine::Machine;
+use henre_machine::linkage::CylinderId;
+use henre_shared_types::{
+    CylinderCommand, CylinderMode, SampleHeader, SensorFrame, ServiceId, ValveCommand, sensor_bits, valve_limits,
+};
+
+use crate::compensator::{DoubleLeadPi, FlowLimits};
+use crate::config::{RegulatorMode, SupervisorConfig, SupervisorConfigError};
+use crate::dead_zone::InputDeadZone;
+use crate::flow_limiter::FlowLimiter;
+use crate::load_sense::{LoadSense, LoadSenseError, LoadSenseParams, p_ls};
+use crate::relief_map::ReliefMap;
+use crate::state_filter::StateFilter;
+use crate::tustin::TustinError;
+use crate::valve_map::FlowToSpool;
+use crate::vel2flow::{CylinderAreas, Vel2Flow};
+
+/// Why a supervisor could not be built.
+#[derive(Debug, thiserror::Error)]
+pub enum SupervisorError {
+    #[error(transparent)]
+    Config(#[from] SupervisorConfigError),
+    #[error(transparent)]
+    LoadSense(#[from] LoadSenseError),
+    #[error("discretising a filter: {0}")]
+    Tustin(#[from] TustinError),
+    #[error("machine data: `{field}` = {value} is invalid ({why})")]
+    Machine { field: &'static str, value: f64, why: &'static str },
+}
+
+/// Faults counted since construction.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct FaultCounts {
+    /// Sensor frames rejected (schema, NaN, required channel missing).
+    pub sensor: u64,
+    /// Cylinder commands rejected (schema, NaN, unknown mode, speed out of range).
+    pub command: u64,
+    /// Cycles whose computed output was not finite (defensive; never expected).
+    pub numeric: u64,
+}
+
+impl FaultCounts {
+    pub fn total(&self) -> u64 {
+        self.sensor + self.command + self.numeric
+    }
+}
+
+/// Internals of the last cycle, per actuator, for tests, logs and plots.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct CycleTrace {
+    pub v_dc: [f64; 4],
+    pub v_dc_star: [f64; 4],
+    /// State-filter outputs y_f, v_f.
+    pub y_f: [f64; 4],
+    pub v_f: [f64; 4],
+    pub q_req_m3s: [f64; 4],
+    pub q_cmd_m3s: [f64; 4],
+    /// Valve input flow Q_in after G_CQ and anti-windup.
+    pub q_in_m3s: [f64; 4],
+    pub spool_m: [f64; 4],
+    pub p_ls_pa: [f64; 4],
+    pub gamma: f64,
+    pub pump_flow_m3s: f64,
+}
+
+struct Actuator {
+    filter: StateFilter,
+    dead_zone: InputDeadZone,
+    vel2flow: Vel2Flow,
+    compensator: DoubleLeadPi,
+    map: FlowToSpool,
+    max_speed: f64,
+    rated_flow_m3s: f64,
+}
+
+/// The hydraulic supervisor. See the module docs.
+pub struct Supervisor {
+    machine: Machine,
+    actuators: [Actuator; 4],
+    limiter: Option<FlowLimiter>,
+    pump_flow_fallback_m3s: f64,
+    load_sense: LoadSense,
+    relief: ReliefMap,
+    q_min_m3s: f64,
+    regulator: RegulatorMode,
+    constant_pressure_pa: f64,
+    compensated: bool,
+    k_p: f64,
+    needs_init: bool,
+    faults: FaultCounts,
+    trace: CycleTrace,
+}
+
+fn machine_err(field: &'static str, value: f64, why: &'static str) -> SupervisorError {
+    SupervisorError::Machine { field, value, why }
+}
+
+fn areas(machine: &Machine, id: CylinderId, field: &'static str) -> Result<CylinderAreas, SupervisorError> {
+    let c = machine.cylinder(id);
+    if !(c.cap_area_m2 > 0.0 && c.rod_area_m2 > 0.0 && c.rod_area_m2 <= c.cap_area_m2) {
+        return Err(machine_err(field, c.rod_area_m2, "cylinder areas must satisfy 0 < A_r ≤ A_c"));
+    }
+    Ok(CylinderAreas { cap_m2: c.cap_area_m2, rod_m2: c.rod_area_m2 })
+}
+
+impl Supervisor {
+    /// Build from a validated config and the machine description. May allocate; `step` won't.
+    pub fn new(config: &SupervisorConfig, machine: &Machine) -> Result<Self, SupervisorError> {
+        config.validate()?;
+        let t = config.period_s;
+        let swing = Vel2Flow::Swing([
+            areas(machine, CylinderId::SwingA, "cylinders.swing_a")?,
+            areas(machine, CylinderId::SwingB, "cylinders.swing_b")?,
+        ]);
+        let v2f = [
+            swing,
+            Vel2Flow::Cylinder(areas(machine, CylinderId::Boom, "cylinders.boom")?),
+            Vel2Flow::Cylinder(areas(machine, CylinderId::Stick, "cylinders.stick")?),
+            Vel2Flow::Cylinder(areas(machine, CylinderId::Bucket, "cylinders.bucket")?),
+        ];
+        // Swing dead-zone: the same Δ_v at the cylinders, through the larger lever at θ1 = 0.
+        let delta_swing = match config.dead_zone.delta_swing_rad_s {
+            Some(d) => d,
+            None => {
+                let j = machine.swing_cylinders(0.0).dlength_dtheta;
+                let lever = j[0].abs().max(j[1].abs());
+                if !(lever.is_finite() && lever > 1e-4) {
+                    return Err(machine_err(
+                        "linkage.swing",
+                        lever,
+                        "swing lever ∂y/∂θ1 at θ1 = 0 must be > 0.1 mm/rad",
+                    ));
+                }
+                config.dead_zone.delta_v_m_s / lever
+            }
+        };
+        const VALVE_FIELDS: [&str; 4] = [
+            "valves.swing.rated_flow",
+            "valves.boom.rated_flow",
+            "valves.stick.rated_flow",
+            "valves.bucket.rated_flow",
+        ];
+        let build = |i: usize| -> Result<Actuator, SupervisorError> {
+            let valve = machine.valves[i];
+            if !(valve.rated_flow_m3s.is_finite() && valve.rated_flow_m3s > 0.0) {
+                return Err(machine_err(VALVE_FIELDS[i], valve.rated_flow_m3s, "must be > 0"));
+            }
+            let delta = if i == 0 { delta_swing } else { config.dead_zone.delta_v_m_s };
+            Ok(Actuator {
+                filter: StateFilter::new(config.state_filter.omega_f_rad_s(), config.state_filter.zeta, t)?,
+                dead_zone: InputDeadZone::new(delta).ok_or(machine_err(
+                    "dead_zone.delta_swing_rad_s",
+                    delta,
+                    "must be finite and ≥ 0",
+                ))?,
+                vel2flow: v2f[i],
+                compensator: DoubleLeadPi::new(config.compensator.params(), t)?,
+                map: FlowToSpool::new(valve, config.pressure_compensated, config.min_orifice_dp_pa),
+                max_speed: config.max_speed[i],
+                rated_flow_m3s: valve.rated_flow_m3s,
+            })
+        };
+        let actuators = [build(0)?, build(1)?, build(2)?, build(3)?];
+        let ls = &config.load_sense;
+        let load_sense = LoadSense::new(
+            LoadSenseParams {
+                margin_pa: ls.margin_pa,
+                floor_pa: ls.floor_pa,
+                max_pa: ls.max_pa,
+                window_s: ls.window_s,
+                fall_rate_pa_s: ls.fall_rate_pa_s,
+            },
+            t,
+        )?;
+        let relief = config.relief_map_or_nominal();
+        relief.validate().map_err(SupervisorConfigError::from)?;
+        Ok(Self {
+            machine: machine.clone(),
+            actuators,
+            limiter: if config.flow_limiter.enabled { FlowLimiter::new(config.flow_limiter.q_min_m3s) } else { None },
+            pump_flow_fallback_m3s: config.flow_limiter.pump_flow_fallback_m3s,
+            load_sense,
+            relief,
+            q_min_m3s: config.flow_limiter.q_min_m3s,
+            regulator: config.regulator,
+            constant_pressure_pa: config.constant_pressure_pa,
+            compensated: config.pressure_compensated,
+            k_p: config.k_p,
+            needs_init: true,
+            faults: FaultCounts::default(),
+            trace: CycleTrace::default(),
+        })
+    }
+
+    /// Faults counted since construction.
+    pub fn faults(&self) -> FaultCounts {
+        self.faults
+    }
+
+    /// Internals of the last cycle.
+    pub fn trace(&self) -> &CycleTrace {
+        &self.trace
+    }
+
+    /// The swing dead-zone Δ in use (rad/s).
+    pub fn swing_dead_zone_rad_s(&self) -> f64 {
+        self.actuators[0].dead_zone.delta()
+    }
+
+    /// Bumpless restart: forget the filter, compensator and MWMF history; the next valid frame
+    /// re-initialises the state filters at the measured pose with zero velocity.
+    pub fn reset(&mut self) {
+        self.needs_init = true;
+        self.load_sense.reset();
+        for a in &mut self.actuators {
+            a.compensator.reset();
+        }
+    }
+
+    /// The safe output: spools centred, relief valve at its minimum.
+    pub fn neutral_command(&self) -> ValveCommand {
+        let mut c = ValveCommand::neutral(ServiceId::Supervisor);
+        for (v, a) in c.spool_voltage.iter_mut().zip(&self.actuators) {
+            *v = a.map.neutral().voltage_v;
+        }
+        c
+    }
+
+    fn required_bits(&self) -> u32 {
+        let mut bits = sensor_bits::POSITION;
+        if self.regulator == RegulatorMode::ElectronicLs || !self.compensated {
+            bits |= sensor_bits::CAP_PRESSURE | sensor_bits::ROD_PRESSURE;
+        }
+        if !self.compensated {
+            bits |= sensor_bits::SUPPLY_PRESSURE;
+        }
+        bits
+    }
+
+    fn command_ok(&self, command: &CylinderCommand) -> bool {
+        if command.validate().is_err() {
+            return false;
+        }
+        (0..4).all(|i| command.velocity[i].abs() <= self.actuators[i].max_speed)
+    }
+
+    fn fault(&mut self, sensor: bool) -> ValveCommand {
+        if sensor {
+            self.faults.sensor += 1;
+        } else {
+            self.faults.command += 1;
+        }
+        self.reset();
+        self.neutral_command()
+    }
+
+    /// One 1 kHz cycle. The header is left for the caller to stamp.
+    pub fn step(&mut self, sensors: &SensorFrame, command: &CylinderCommand) -> ValveCommand {
+        let required = self.required_bits();
+        if sensors.validate().is_err() || sensors.valid & required != required {
+            return self.fault(true);
+        }
+        if !self.command_ok(command) {
+            return self.fault(false);
+        }
+        if sensors.enable_line == 0 {
+            self.reset();
+            return self.neutral_command();
+        }
+        if self.needs_init {
+            for (a, &y) in self.actuators.iter_mut().zip(&sensors.position) {
+                a.filter.reset(y);
+                a.compensator.reset();
+            }
+            self.needs_init = false;
+        }
+        let out = self.control(sensors, command);
+        let finite = out.spool_voltage.iter().all(|v| v.is_finite())
+            && out.relief_voltage.is_finite()
+            && out.gamma.is_finite()
+            && out.flow_command_m3s.iter().all(|v| v.is_finite())
+            && out.v_dc_star.iter().all(|v| v.is_finite())
+            && out.p_sd_raw_pa.is_finite()
+            && out.p_sd_mwmf_pa.is_finite();
+        if finite {
+            out
+        } else {
+            self.faults.numeric += 1;
+            self.reset();
+            self.neutral_command()
+        }
+    }
+
+    fn control(&mut self, sensors: &SensorFrame, command: &CylinderCommand) -> ValveCommand {
+        let sw = self.machine.swing_cylinders(sensors.position[0]);
+        let jac = (sw.dlength_dtheta[0], sw.dlength_dtheta[1]);
+        let mut tr = CycleTrace::default();
+        for (i, a) in self.actuators.iter_mut().enumerate() {
+            let y = sensors.position[i];
+            let fs = a.filter.step(y);
+            let v_dc = match CylinderMode::from_u32(command.mode[i]) {
+                Some(CylinderMode::Position) => command.velocity[i] + self.k_p * (command.position[i] - y),
+                Some(CylinderMode::Rate) => command.velocity[i],
+                Some(CylinderMode::Hold) | None => 0.0,
+            }
+            .clamp(-a.max_speed, a.max_speed);
+            let v_star = a.dead_zone.apply(v_dc);
+            tr.v_dc[i] = v_dc;
+            tr.v_dc_star[i] = v_star;
+            tr.y_f[i] = fs.position;
+            tr.v_f[i] = fs.velocity;
+            tr.q_req_m3s[i] = a.vel2flow.flow(v_star, jac);
+            tr.p_ls_pa[i] = p_ls(v_star, sensors.cap_pressure_pa[i], sensors.rod_pressure_pa[i]);
+        }
+        let pump = if sensors.valid & sensor_bits::PUMP_FLOW != 0 && sensors.pump_flow_m3s >= 0.0 {
+            sensors.pump_flow_m3s
+        } else {
+            self.pump_flow_fallback_m3s
+        };
+        let gamma = match &self.limiter {
+            Some(l) => l.gamma(&tr.q_req_m3s, pump),
+            None => 1.0,
+        };
+        tr.gamma = gamma;
+        tr.pump_flow_m3s = pump;
+        let mut out = ValveCommand::neutral(ServiceId::Supervisor);
+        out.header = SampleHeader::new(ServiceId::Supervisor);
+        for (i, a) in self.actuators.iter_mut().enumerate() {
+            let q_cmd = gamma * tr.q_req_m3s[i];
+            let e_q = q_cmd - a.vel2flow.flow(tr.v_f[i], jac);
+            let limits = FlowLimits::for_direction(tr.v_dc_star[i], a.rated_flow_m3s, a.rated_flow_m3s);
+            let q_in = a.compensator.step(e_q, q_cmd, limits);
+            let sc =
+                a.map.command(q_in, sensors.supply_pressure_pa, sensors.cap_pressure_pa[i], sensors.rod_pressure_pa[i]);
+            tr.q_cmd_m3s[i] = q_cmd;
+            tr.q_in_m3s[i] = q_in;
+            tr.spool_m[i] = sc.spool_m;
+            out.spool_voltage[i] = sc.voltage_v;
+            out.flow_command_m3s[i] = q_cmd;
+            out.v_dc_star[i] = tr.v_dc_star[i];
+        }
+        let demand = self.load_sense.step(&tr.p_ls_pa);
+        let (p_request, relief_v) = match self.regulator {
+            RegulatorMode::HydroMechanicalLs => (0.0, valve_limits::RELIEF_MAX_V),
+            RegulatorMode::ConstantPressure => {
+                (self.constant_pressure_pa, self.relief.voltage_for(self.constant_pressure_pa, self.q_min_m3s))
+            }
+            RegulatorMode::ElectronicLs => (demand.p_sd_pa, self.relief.voltage_for(demand.p_sd_pa, self.q_min_m3s)),
+        };
+        out.relief_voltage = relief_v.clamp(valve_limits::RELIEF_MIN_V, valve_limits::RELIEF_MAX_V);
+        out.gamma = gamma;
+        out.p_sd_raw_pa = demand.raw_pa;
+        out.p_sd_mwmf_pa = p_request;
+        self.trace = tr;
+        out
+    }
+}

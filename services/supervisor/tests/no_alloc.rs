@@ -1,0 +1,81 @@
+//! Zero heap allocations per `Supervisor::step` after construction, counted by a global
+//! allocator wrapper (only on this test's thread, so the harness cannot disturb the count).
+
+mod common;
+
+use std::alloc::{GlobalAlloc, Layout, System};
+use std::cell::Cell;
+
+use common::{LPM, command, frame, mid_pose};
+use henre_machine::Machine;
+use henre_shared_types::CylinderMode;
+use henre_supervisor::config::{RegulatorMode, SupervisorConfig};
+use henre_supervisor::supervisor::Supervisor;
+
+struct Counting;
+
+thread_local! {
+    static ARMED: Cell<bool> = const { Cell::new(false) };
+    static COUNT: Cell<u64> = const { Cell::new(0) };
+}
+
+unsafe impl GlobalAlloc for Counting {
+    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
+        if ARMED.with(|a| a.get()) {
+            COUNT.with(|c| c.set(c.get() + 1));
+        }
+        unsafe { System.alloc(layout) }
+    }
+    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
+        unsafe { System.dealloc(ptr, layout) }
+    }
+    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
+        if ARMED.with(|a| a.get()) {
+            COUNT.with(|c| c.set(c.get() + 1));
+        }
+        unsafe { System.realloc(ptr, layout, new_size) }
+    }
+}
+
+#[global_allocator]
+static GLOBAL: Counting = Counting;
+
+fn allocations_during(f: impl FnOnce()) -> u64 {
+    COUNT.with(|c| c.set(0));
+    ARMED.with(|a| a.set(true));
+    f();
+    ARMED.with(|a| a.set(false));
+    COUNT.with(|c| c.get())
+}
+
+#[test]
+fn step_never_allocates() {
+    let machine = Machine::jd47();
+    for regulator in [RegulatorMode::ElectronicLs, RegulatorMode::ConstantPressure, RegulatorMode::HydroMechanicalLs] {
+        for compensated in [true, false] {
+            let cfg = SupervisorConfig { regulator, pressure_compensated: compensated, ..Default::default() };
+            let mut s = Supervisor::new(&cfg, &machine).unwrap();
+            let y0 = mid_pose(&machine);
+            // The counter itself works: a Vec allocates.
+            assert!(allocations_during(|| drop(std::hint::black_box(vec![1u8; 16]))) > 0);
+            let n = allocations_during(|| {
+                for k in 0..5000 {
+                    let t = k as f64 * 1e-3;
+                    let v = [0.3 * (2.0 * t).sin(), 0.05 * t.sin(), -0.04 * (1.5 * t).cos(), 0.03 * (3.0 * t).sin()];
+                    let mut f = frame([y0[0] + 0.01 * t, y0[1] + 0.001 * t, y0[2], y0[3]]);
+                    f.pump_flow_m3s = (15.0 + 10.0 * t.sin().abs()) * LPM;
+                    if k % 997 == 0 {
+                        f.position[2] = f64::NAN; // fault path
+                    }
+                    let mode = if k % 1500 < 50 { CylinderMode::Hold } else { CylinderMode::Position };
+                    std::hint::black_box(s.step(&f, &command(y0, v, mode)));
+                    if k == 2500 {
+                        s.reset();
+                    }
+                }
+            });
+            assert_eq!(n, 0, "{regulator:?}, compensated = {compensated}: {n} allocations in 5000 steps");
+            assert!(s.faults().sensor >= 5);
+        }
+    }
+}
