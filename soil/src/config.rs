@@ -185,7 +185,7 @@ pub struct DumpConfig {
 
 impl Default for DumpConfig {
     fn default() -> Self {
-        Self { phi_open_rad: 2.2, time_s: 0.8, spill_half_width_m: 0.1 }
+        Self { phi_open_rad: 2.2, time_s: 0.8, spill_half_width_m: 0.25 }
     }
 }
 

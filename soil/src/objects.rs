@@ -143,10 +143,10 @@ impl Latch {
     pub(crate) fn step(&mut self, plane: &BuriedPlane, p: [f64; 2], v: [f64; 2], k: f64, c: f64) -> Option<[f64; 2]> {
         let (a, b) = plane.local(p);
         let prev = self.prev_local.replace((a, b));
-        if let Some(face) = self.face {
-            if !(plane.penetration(face, a, b) > 0.0 && plane.within_face(face, a, b)) {
-                self.face = None;
-            }
+        if let Some(face) = self.face
+            && !(plane.penetration(face, a, b) > 0.0 && plane.within_face(face, a, b))
+        {
+            self.face = None;
         }
         if self.face.is_none() && plane.contains(p) {
             // The face the point came through: among those it was outside of before, the one
@@ -296,11 +296,11 @@ impl ObjectContactStats {
                 self.max_peak_n = force_n;
                 self.max_peak_time_s = now_s;
             }
-        } else if let Some(ep) = self.current {
-            if now_s - ep.end_s >= gap_s {
-                finished = Some(ep);
-                self.current = None;
-            }
+        } else if let Some(ep) = self.current
+            && now_s - ep.end_s >= gap_s
+        {
+            finished = Some(ep);
+            self.current = None;
         }
         finished
     }
@@ -341,4 +341,56 @@ pub fn random_planes(seed: u64, count: usize, region: &PlacementRegion) -> Vec<B
             thickness_m: region.thickness_m,
         })
         .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn top_over_a_strip_for_flat_tilted_and_vertical_planes() {
+        let flat = BuriedPlane::from_config(
+            &BuriedPlaneConfig { r_m: 2.0, depth_m: 0.4, angle_rad: 0.0, length_m: 0.6, thickness_m: 0.1 },
+            -0.356,
+        );
+        assert!((flat.top_over(1.9, 1.91).unwrap() + 0.756).abs() < 1e-12);
+        assert_eq!(flat.top_over(2.31, 2.4), None);
+        let tilted = BuriedPlane::from_config(
+            &BuriedPlaneConfig { r_m: 2.0, depth_m: 0.4, angle_rad: 0.3, length_m: 0.6, thickness_m: 0.1 },
+            -0.356,
+        );
+        // Over a strip on the rising side the top is the strip's outer edge.
+        let z = tilted.top_over(2.1, 2.11).unwrap();
+        assert!((z - (-0.756 + 0.11 * 0.3f64.tan())).abs() < 1e-9);
+        let vertical = BuriedPlane::from_config(
+            &BuriedPlaneConfig {
+                r_m: 2.0,
+                depth_m: 0.4,
+                angle_rad: std::f64::consts::FRAC_PI_2,
+                length_m: 0.6,
+                thickness_m: 0.02,
+            },
+            -0.356,
+        );
+        // A thin vertical slab still blocks the strip it stands in (its top end is highest).
+        let z = vertical.top_over(2.005, 2.015).unwrap();
+        assert!((z - (-0.756 + 0.3)).abs() < 1e-9, "{z}");
+        assert!(vertical.top_over(2.03, 2.04).is_none());
+    }
+
+    #[test]
+    fn entering_through_the_end_latches_the_end_face() {
+        let plane = BuriedPlane::from_config(
+            &BuriedPlaneConfig { r_m: 2.0, depth_m: 0.4, angle_rad: 0.0, length_m: 0.6, thickness_m: 0.1 },
+            -0.356,
+        );
+        let mut latch = Latch::default();
+        let z = -0.756 - 0.05; // mid-thickness
+        assert!(latch.step(&plane, [2.31, z], [-0.1, 0.0], 1e5, 0.0).is_none());
+        let f = latch.step(&plane, [2.29, z], [-0.1, 0.0], 1e5, 0.0).unwrap();
+        assert!((f[0] - 1e5 * 0.01).abs() < 1e-6 && f[1].abs() < 1e-9, "{f:?}");
+        // Deeper along r than to the top face, it still pushes out through the end.
+        let f = latch.step(&plane, [2.2, z], [-0.1, 0.0], 1e5, 0.0).unwrap();
+        assert!((f[0] - 1e5 * 0.1).abs() < 1e-6 && f[1].abs() < 1e-9, "{f:?}");
+    }
 }

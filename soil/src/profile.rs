@@ -196,3 +196,56 @@ impl TrenchProfile {
         out
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn flat() -> TrenchProfile {
+        // 256 bins of 1 cm from r = 1 m, 0.5 m wide cut.
+        TrenchProfile::new(1.0, 3.56, 0.5, [0.0; PROFILE_BINS])
+    }
+
+    #[test]
+    fn a_long_step_cuts_every_bin_it_crosses_along_its_path() {
+        let mut p = flat();
+        // One step from r = 1.1 (z = −0.1) to r = 1.2 (z = −0.2): ten bins, a sloped cut.
+        let v = p.cut(1.1, -0.1, 1.2, -0.2, 1.0);
+        for i in 10..20 {
+            let rc = p.bin_centre_m(i);
+            let z = if i == 19 { -0.2 } else { -0.1 - (rc - 1.1) };
+            assert!((p.surface()[i] - z).abs() < 1e-12, "bin {i}: {} vs {z}", p.surface()[i]);
+        }
+        assert_eq!(p.surface()[9], 0.0);
+        assert_eq!(p.surface()[20], 0.0);
+        assert!((v - p.removed_m3()).abs() < 1e-15);
+    }
+
+    #[test]
+    fn the_cut_stops_at_the_room_left_and_at_the_floor() {
+        let mut p = flat();
+        p.raise_floor(50, -0.05);
+        let v = p.cut(1.505, -0.3, 1.505, -0.3, 1.0);
+        assert!((p.surface()[50] + 0.05).abs() < 1e-15, "floor holds");
+        assert!((v - 0.05 * 0.01 * 0.5).abs() < 1e-15);
+        let room = 0.1 * 0.01 * 0.5 * 0.25;
+        let v = p.cut(1.515, -0.1, 1.515, -0.1, room);
+        assert_eq!(v, room);
+        assert!((p.surface()[51] + 0.025).abs() < 1e-12);
+        // Never raises the surface, however high the floor.
+        p.raise_floor(60, 0.3);
+        p.cut(1.605, -0.2, 1.605, -0.2, 1.0);
+        assert_eq!(p.surface()[60], 0.0);
+    }
+
+    #[test]
+    fn spill_spreads_and_refuses_outside() {
+        let mut p = flat();
+        assert!(!p.spill(0.5, 0.1, 0.01));
+        assert!(p.spill(2.0, 0.05, 0.01));
+        assert!((p.removed_m3() + 0.01).abs() < 1e-15);
+        assert_eq!(p.bin_of(0.999), None);
+        assert_eq!(p.bin_of(1.0), Some(0));
+        assert_eq!(p.bin_of(3.56), None);
+    }
+}

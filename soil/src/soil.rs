@@ -96,7 +96,7 @@ impl Soil {
     /// the next `dt_s`. A non-finite tip state or a step outside (0, [`MAX_STEP_S`]] returns the
     /// zero wrench with `valid_input = false`, counts a fault and leaves the state unchanged.
     pub fn step(&mut self, tip: &TipKinematics, dt_s: f64) -> SoilWrench {
-        if !(dt_s.is_finite() && dt_s > 0.0 && dt_s <= MAX_STEP_S) || !tip.is_finite() {
+        if !(dt_s.is_finite() && dt_s > 0.0 && dt_s <= MAX_STEP_S && tip.is_finite()) {
             self.faults += 1;
             self.last = SoilWrench { lambda: 1.0, valid_input: false, ..SoilWrench::default() };
             return self.last;

@@ -1,0 +1,144 @@
+//! Bad input never panics (zero wrench + a counted fault, state untouched), config errors name
+//! the field and range, and runs are deterministic.
+
+mod common;
+
+use common::*;
+use henre_soil::{PlacementRegion, Soil, SoilConfig, SoilError, TipKinematics, random_planes};
+
+fn scripted(soil: &mut Soil) -> Vec<Sample> {
+    // Penetrate, drag with a curl, lift, swing out, dump, come back: a whole little cycle.
+    path(
+        soil,
+        |t| {
+            let (theta, r, z, phi, rates) = if t < 1.0 {
+                (0.0, 2.6, GROUND + 0.05 - 0.3 * t, 2.2, [0.0, 0.0, -0.3, 0.0])
+            } else if t < 4.0 {
+                let u = t - 1.0;
+                (0.0, 2.6 - 0.25 * u, GROUND - 0.25, 2.2 - 0.3 * u, [0.0, -0.25, 0.0, -0.3])
+            } else if t < 5.0 {
+                let u = t - 4.0;
+                (0.0, 1.85, GROUND - 0.25 + 0.6 * u, 1.3, [0.0, 0.0, 0.6, 0.0])
+            } else {
+                let u = (t - 5.0).min(1.0);
+                (u, 1.85, GROUND + 0.35, 1.3 + 1.6 * u, [1.0, 0.0, 0.0, 1.6])
+            };
+            TipKinematics::new([theta, r, z, phi], rates)
+        },
+        7.0,
+        DT,
+    )
+}
+
+#[test]
+fn deterministic_and_reset_replays_exactly() {
+    let mut cfg = SoilConfig::default();
+    cfg.objects.planes = random_planes(3, 3, &PlacementRegion::default());
+    let mut a = Soil::new(&cfg).unwrap();
+    let mut b = Soil::new(&cfg).unwrap();
+    let sa = scripted(&mut a);
+    let sb = scripted(&mut b);
+    assert!(a.pile_m3() > 0.0, "the script digs and dumps");
+    for (x, y) in sa.iter().zip(sb.iter()) {
+        assert_eq!(x.w, y.w);
+        assert_eq!(x.w.total().f_r_n.to_bits(), y.w.total().f_r_n.to_bits());
+    }
+    assert_eq!(a.surface_z_m(), b.surface_z_m());
+    a.reset();
+    let sa2 = scripted(&mut a);
+    assert!(sa.iter().zip(sa2.iter()).all(|(x, y)| x.w == y.w));
+    assert_eq!(a.surface_z_m(), b.surface_z_m());
+    assert_eq!(a.pile_m3().to_bits(), b.pile_m3().to_bits());
+}
+
+#[test]
+fn non_finite_tip_or_bad_step_gives_zero_force_and_a_fault() {
+    let cfg = SoilConfig::default();
+    let mut soil = Soil::new(&cfg).unwrap();
+    line(&mut soil, [2.6, GROUND - 0.2], [-0.2, 0.0], 0.0, 2.0, 1.0, DT);
+    let (v, surf, centre, t) = (soil.bucket_m3(), *soil.surface_z_m(), soil.stiffness_centre(), soil.time_s());
+    let good = TipKinematics::new([0.0, 2.4, GROUND - 0.2, 2.0], [0.0, -0.2, 0.0, 0.0]);
+    let mut bad_tips = Vec::new();
+    for j in 0..8 {
+        for bad in [f64::NAN, f64::INFINITY, f64::NEG_INFINITY] {
+            let mut tip = good;
+            if j < 4 {
+                tip.pose[j] = bad;
+            } else {
+                tip.rate[j - 4] = bad;
+            }
+            bad_tips.push(tip);
+        }
+    }
+    for tip in &bad_tips {
+        let w = soil.step(tip, DT);
+        assert!(!w.valid_input && w.total() == henre_soil::Wrench::ZERO && !w.in_soil);
+    }
+    for dt in [0.0, -1e-3, f64::NAN, f64::INFINITY, 0.5] {
+        let w = soil.step(&good, dt);
+        assert!(!w.valid_input && w.total() == henre_soil::Wrench::ZERO);
+    }
+    assert_eq!(soil.fault_count(), bad_tips.len() as u64 + 5);
+    assert_eq!((soil.bucket_m3(), *soil.surface_z_m(), soil.stiffness_centre(), soil.time_s()), (v, surf, centre, t));
+    // And it carries on normally.
+    let w = soil.step(&good, DT);
+    assert!(w.valid_input && w.in_soil && w.total().f_r_n > 0.0);
+}
+
+#[test]
+fn config_errors_name_the_field_and_range() {
+    let mut cfg = SoilConfig::default();
+    cfg.impedance.t_rn_s = 0.05; // below T_rt = 0.1
+    let e = Soil::new(&cfg).unwrap_err();
+    let msg = e.to_string();
+    assert!(msg.contains("impedance.t_rn_s") && msg.contains("T_rt"), "{msg}");
+
+    let mut cfg = SoilConfig::default();
+    cfg.bucket.capacity_m3 = f64::NAN;
+    assert!(matches!(cfg.validate(), Err(SoilError::OutOfRange { field, .. }) if field == "bucket.capacity_m3"));
+
+    let mut cfg = SoilConfig::default();
+    cfg.ground.initial_surface_z_m = Some(vec![-0.3; 100]);
+    assert!(Soil::new(&cfg).unwrap_err().to_string().contains("exactly 256"));
+
+    let mut cfg = SoilConfig::default();
+    cfg.objects.planes = random_planes(1, 3, &PlacementRegion::default());
+    cfg.objects.planes[2].angle_rad = 2.0;
+    assert!(cfg.validate().unwrap_err().to_string().contains("objects.planes[2].angle_rad"));
+
+    let e = SoilConfig::from_toml_str("[impedance]\nstiffnes_n_per_m = 1e5\n").unwrap_err();
+    assert!(matches!(e, SoilError::Parse(ref m) if m.contains("stiffnes_n_per_m")), "{e}");
+    let e = SoilConfig::from_toml_str("[impedance]\nshear_strength_pa = -3\n").unwrap_err();
+    assert!(e.to_string().contains("impedance.shear_strength_pa"));
+}
+
+#[test]
+fn the_shipped_default_file_is_the_default() {
+    let text = include_str!("../config/default.toml");
+    assert_eq!(SoilConfig::from_toml_str(text).unwrap(), SoilConfig::default());
+    // A partial file takes the defaults for the rest.
+    let cfg = SoilConfig::from_toml_str(
+        "[bucket]\nwidth_m = 0.6\n[[objects.planes]]\nr_m = 2.0\ndepth_m = 0.3\nangle_rad = 0.1\nlength_m = 0.5\n",
+    )
+    .unwrap();
+    assert_eq!(cfg.bucket.width_m, 0.6);
+    assert_eq!(cfg.objects.planes[0].thickness_m, 0.1);
+    assert_eq!(cfg.impedance, SoilConfig::default().impedance);
+}
+
+#[test]
+fn random_planes_are_seeded_and_in_range() {
+    let region = PlacementRegion::default();
+    let a = random_planes(42, 3, &region);
+    assert_eq!(a, random_planes(42, 3, &region));
+    assert_ne!(a, random_planes(43, 3, &region));
+    for p in &a {
+        assert!(p.r_m >= region.r_m[0] && p.r_m < region.r_m[1]);
+        assert!(p.depth_m >= region.depth_m[0] && p.depth_m < region.depth_m[1]);
+        assert!(p.angle_rad >= region.angle_rad[0] && p.angle_rad < region.angle_rad[1]);
+        assert!(p.length_m >= region.length_m[0] && p.length_m < region.length_m[1]);
+    }
+    let mut cfg = SoilConfig::default();
+    cfg.objects.planes = a;
+    assert!(Soil::new(&cfg).is_ok());
+}
