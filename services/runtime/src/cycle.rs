@@ -142,7 +142,14 @@ pub struct Cycle {
     stalls: u64,
     input_faults: u64,
     stopped: bool,
+    /// Real time: the previous wait of `next` / `await_inputs` timed out, so the next one only
+    /// spins briefly (a dead peer must not make us burn the spin budget every period).
+    next_missed: bool,
+    mid_missed: bool,
 }
+
+/// Real-time spin budget after a wait timed out (ns).
+const DEGRADED_SPIN_NS: u64 = 20_000;
 
 impl Cycle {
     pub fn new(
@@ -167,6 +174,8 @@ impl Cycle {
             stalls: 0,
             input_faults: 0,
             stopped: false,
+            next_missed: false,
+            mid_missed: false,
         })
     }
 
@@ -185,6 +194,18 @@ impl Cycle {
     pub fn add_input_faults(&mut self, n: u64) {
         self.input_faults += n;
         self.telemetry.input_faults.store(self.input_faults, Ordering::Relaxed);
+    }
+
+    /// Input faults reported so far.
+    pub fn input_faults(&self) -> u64 {
+        self.input_faults
+    }
+
+    /// Set the total of rejected input samples (reported in heartbeats).
+    #[inline]
+    pub fn set_input_faults(&mut self, total: u64) {
+        self.input_faults = total;
+        self.telemetry.input_faults.store(total, Ordering::Relaxed);
     }
 
     pub fn timing(&self) -> &CycleTiming {
@@ -288,7 +309,8 @@ impl Cycle {
             return Ok(None);
         }
         let woke = monotonic_ns();
-        self.wait_inputs(inputs, k, wake + spin_ns, false)?;
+        let budget = if self.next_missed { spin_ns.min(DEGRADED_SPIN_NS) } else { spin_ns };
+        self.next_missed = !self.wait_inputs(inputs, k, wake + budget, false)?;
         Ok(Some(Tick::realtime(k, p, woke)))
     }
 

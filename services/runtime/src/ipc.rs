@@ -355,6 +355,16 @@ impl<T: Sample> Input<T> {
         self
     }
 
+    /// [`Input::trigger`] if `cond` (e.g. only in lockstep).
+    pub fn trigger_if(self, cond: bool) -> Self {
+        if cond { self.trigger() } else { self }
+    }
+
+    /// [`Input::awaited`] if `cond`.
+    pub fn awaited_if(self, cond: bool) -> Self {
+        if cond { self.awaited() } else { self }
+    }
+
     /// Drain the subscriber into the ring. Returns how many samples arrived.
     #[inline]
     pub fn poll(&mut self) -> Result<usize, IpcError> {

@@ -38,6 +38,7 @@ pub mod clock;
 pub mod cycle;
 pub mod deployment;
 pub mod ipc;
+pub mod stats;
 pub mod telemetry;
 
 use std::path::PathBuf;
@@ -212,6 +213,46 @@ impl Runtime {
     pub fn is_lockstep(&self) -> bool {
         self.file.deployment.clock == ClockMode::Lockstep
     }
+
+    /// Run iceoryx2 dead-node cleanup for this deployment every `period` on its own thread
+    /// (file I/O: never on the cycle).
+    pub fn spawn_dead_node_cleanup(&self, period: std::time::Duration) -> std::io::Result<std::thread::JoinHandle<()>> {
+        spawn_dead_node_cleanup(&self.file, self.service.name(), period, self.stop.clone())
+    }
+}
+
+/// Run iceoryx2 dead-node cleanup for `file`'s prefix every `period` until `stop`.
+pub fn spawn_dead_node_cleanup(
+    file: &DeploymentFile,
+    owner: &'static str,
+    period: std::time::Duration,
+    stop: StopFlag,
+) -> std::io::Result<std::thread::JoinHandle<()>> {
+    let prefix = file.deployment.prefix.clone();
+    let cfg = file.deployment.iceoryx2_config.as_ref().map(|p| file.resolve(p));
+    std::thread::Builder::new().name(format!("{owner}-cleanup")).spawn(move || {
+        let ipc = match Ipc::new(&prefix, &format!("{owner}-cleanup-{}", std::process::id()), cfg.as_deref()) {
+            Ok(i) => i,
+            Err(e) => {
+                tracing::error!(owner, error = %e, "dead-node cleanup disabled");
+                return;
+            }
+        };
+        let step = std::time::Duration::from_millis(20).min(period);
+        let mut waited = std::time::Duration::ZERO;
+        while !stop.is_set() {
+            std::thread::sleep(step);
+            waited += step;
+            if waited < period {
+                continue;
+            }
+            waited = std::time::Duration::ZERO;
+            let (cleaned, failed) = ipc.cleanup_dead_nodes();
+            if cleaned > 0 || failed > 0 {
+                tracing::info!(owner, cleaned, failed, "iceoryx2 dead-node cleanup");
+            }
+        }
+    })
 }
 
 impl Drop for Runtime {
