@@ -463,10 +463,12 @@ mod tests {
         let (map, report) = ReliefMap::fit_with_holdout(&pts, &ReliefGrid::default(), 5, 10.0 * LPM).unwrap();
         map.validate().unwrap();
         assert!(report.held_out.n > 50 && report.held_out.n_inverse > 20);
-        // 50 kPa of noise; the table error stays within a few hundred kPa and a fraction of a volt.
-        assert!(report.held_out.pressure_rmse_pa < 0.25e6, "{report:?}");
-        assert!(report.held_out.voltage_rmse_v < 0.15, "{report:?}");
-        assert!(report.held_out.voltage_max_abs_v < 0.5, "{report:?}");
+        // ±50 kPa of noise (≈ 29 kPa RMS): measured 58 kPa RMS / 0.08 V RMS / 0.23 V max held out.
+        assert!(report.held_out.pressure_rmse_pa < 0.1e6, "{report:?}");
+        assert!(report.held_out.voltage_rmse_v < 0.12, "{report:?}");
+        assert!(report.held_out.voltage_max_abs_v < 0.35, "{report:?}");
+        // The held-out error is an honest out-of-sample figure: larger than on the training part.
+        assert!(report.held_out.pressure_rmse_pa > report.train.pressure_rmse_pa);
     }
 
     #[test]

@@ -248,3 +248,34 @@ fn pi_lead_removes_the_ramp_error_that_p_only_shows_eq_4_52() {
     // At rest the error is bounded by Δ_v/K_p = 0.2 mm (Eq. 4.57), plus the dead band's share.
     assert!(at_rest.abs() <= 0.2e-3 + 0.05e-3, "error at rest {at_rest}");
 }
+
+#[test]
+fn limited_motion_keeps_its_task_space_direction() {
+    use henre_machine::ControlPoint;
+    let (mut s, m) = supervisor(&SupervisorConfig::default());
+    let y = mid_pose(&m);
+    let mut f = frame(y);
+    f.pump_flow_m3s = 14.0 * LPM; // only 4 L/min for the valves
+    let out = s.step(&f, &command(y, [0.0, 0.06, -0.05, 0.04], CylinderMode::Rate));
+    assert!(out.gamma < 0.5, "limiter active: γ = {}", out.gamma);
+    let joints = m.joints_from_actuators(&y).unwrap();
+    let rates = |v: [f64; 4]| {
+        let jr = m.joint_rates_from_actuator_rates(&joints, &v);
+        let tv = m.jacobian(&joints, ControlPoint::Proximal).task_velocity(&jr);
+        [tv[1], tv[2], tv[3]]
+    };
+    // Requested (v*_dc) and commanded (Q_cmd back through the direction's area) cylinder speeds.
+    let tr = *s.trace();
+    let mut v_cmd = [0.0; 4];
+    for (i, id) in [(1, CylinderId::Boom), (2, CylinderId::Stick), (3, CylinderId::Bucket)] {
+        let c = m.cylinder(id);
+        let q = out.flow_command_m3s[i];
+        v_cmd[i] = if q >= 0.0 { q / c.cap_area_m2 } else { q / c.rod_area_m2 };
+    }
+    let (a, b) = (rates(tr.v_dc_star), rates(v_cmd));
+    let dot: f64 = a.iter().zip(&b).map(|(x, y)| x * y).sum();
+    let norm = |v: &[f64; 3]| v.iter().map(|x| x * x).sum::<f64>().sqrt();
+    let angle = (dot / (norm(&a) * norm(&b))).clamp(-1.0, 1.0).acos();
+    assert!(angle < 1e-9, "direction changed by {angle} rad");
+    assert!((norm(&b) / norm(&a) - out.gamma).abs() < 1e-9);
+}
