@@ -238,6 +238,15 @@ mod tests {
     }
 
     #[test]
+    fn json_contract_has_exactly_the_four_keys() {
+        let v = serde_json::to_value(model().margins().unwrap()).unwrap();
+        let mut keys: Vec<&str> = v.as_object().unwrap().keys().map(|k| k.as_str()).collect();
+        keys.sort_unstable();
+        assert_eq!(keys, ["gain_margin", "gain_margin_hz", "phase_margin_deg", "phase_margin_hz"]);
+        assert!(v.as_object().unwrap().values().all(|x| x.as_f64().is_some_and(f64::is_finite)));
+    }
+
+    #[test]
     fn polar_form_agrees_with_the_complex_product() {
         let m = model();
         let p = m.compensator;
