@@ -1,1 +1,32 @@
-//! The simulated plant: reduced (V-HEnRE) and high-fidelity hydraulic backhoe with switchable effects, soil, and the open-loop batch runner.
+//! The simulated plant: the reduced virtual backhoe (V-HEnRE, thesis §6.1) and a high-fidelity
+//! hydraulic backhoe built from the same code with every phenomenon beyond the reduced model
+//! as a named, switchable, parameterised **effect** ([`effects`]), plus the open-loop batch
+//! runner ([`runner`], [`scenario`]).
+//!
+//! - [`Plant`] — `Plant::new(&PlantConfig, &Machine, seed)`, then
+//!   `plant.step(&PlantInputs, safety_enable, &mut dyn Environment) -> (SensorFrame, PlantTruth)`
+//!   once per 1 ms tick (headers are stamped by the caller). [`Plant::state`] /
+//!   [`Plant::set_state`] snapshot and restore everything; [`Plant::reset_to`] re-initialises
+//!   from a measured state (multiple shooting); [`Plant::set_effects`] swaps effect parameters
+//!   in place (fitting).
+//! - [`PlantConfig`] — fidelity (`reduced` = no effect, `hifi` = every effect), per-effect
+//!   overrides, regulator hardware, relief-valve truth curve, initial state, sub-steps.
+//! - [`Environment`] — what pushes on the bucket: [`TipState`] in, [`BucketWrench`] out
+//!   ([`NoEnvironment`], [`StiffWall`] for tests; the soil crate plugs in here).
+//! - [`dynamics`] — rigid-body M(Θ), V(Θ, Θ̇), G(Θ) (Appendix B), [`spool`] — PVES stage
+//!   (Eq. 4.4), [`hydraulics`] — orifice, compensator, relief pieces.
+//!
+//! The model and its step sizes are described in `docs/plant.md`.
+
+pub mod config;
+pub mod dynamics;
+pub mod effects;
+pub mod environment;
+pub mod hydraulics;
+pub mod plant;
+pub mod spool;
+
+pub use config::{ConfigError, Fidelity, PlantConfig, Regulator};
+pub use effects::{EffectError, EffectId, EffectSpec, Effects, ParamSpec, REGISTRY};
+pub use environment::{BucketWrench, Environment, NoEnvironment, StiffWall, TipState};
+pub use plant::{FaultCounters, Internals, MeasuredState, Plant, PlantError, PlantState, TICK_S};
