@@ -68,6 +68,9 @@ pub(crate) struct DimaioOut {
 
 /// Wrap an angle difference into (−π, π].
 pub(crate) fn wrap_pi(a: f64) -> f64 {
+    if a > -std::f64::consts::PI && a <= std::f64::consts::PI {
+        return a;
+    }
     let two_pi = std::f64::consts::TAU;
     let mut x = a % two_pi;
     if x > std::f64::consts::PI {
@@ -166,4 +169,29 @@ pub(crate) fn step(
 pub fn bucket_axes(phi_rad: f64, delta_rad: f64) -> ([f64; 2], [f64; 2]) {
     let (s, c) = alpha_of(phi_rad, delta_rad).sin_cos();
     ([c, s], [-s, c])
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::f64::consts::PI;
+
+    #[test]
+    fn wrap_pi_lands_in_the_half_open_interval() {
+        for a in [0.0, 1.0, -1.0, PI, -PI, 3.5, -3.5, 7.0 * PI, -7.0 * PI + 0.1, 100.0] {
+            let w = wrap_pi(a);
+            assert!(w > -PI - 1e-12 && w <= PI + 1e-12, "{a} → {w}");
+            assert!(((a - w) / std::f64::consts::TAU - ((a - w) / std::f64::consts::TAU).round()).abs() < 1e-9);
+        }
+        assert_eq!(wrap_pi(-PI), PI);
+    }
+
+    #[test]
+    fn lambda_follows_eq_6_10() {
+        assert_eq!(accumulation_lambda(true, 0.07, 0.07), 0.0);
+        assert_eq!(accumulation_lambda(true, 0.08, 0.07), 0.0);
+        assert!((accumulation_lambda(true, 0.0175, 0.07) - 0.75).abs() < 1e-15);
+        assert_eq!(accumulation_lambda(true, 0.0, 0.07), 1.0);
+        assert_eq!(accumulation_lambda(false, 0.07, 0.07), 1.0);
+    }
 }

@@ -30,6 +30,7 @@ pub struct Soil {
     faults: u64,
     shears: u64,
     last: SoilWrench,
+    cos_open: f64,
 }
 
 impl Soil {
@@ -68,6 +69,7 @@ impl Soil {
             faults: 0,
             shears: 0,
             last: SoilWrench { lambda: 1.0, valid_input: true, ..SoilWrench::default() },
+            cos_open: cfg.dump.phi_open_rad.cos(),
         })
     }
 
@@ -107,7 +109,6 @@ impl Soil {
         let g = &self.cfg.ground;
         let in_sector = wrap_pi(theta - g.trench_swing_rad).abs() <= g.trench_half_angle_rad;
         let diggable = in_sector && self.profile.bin_of(r).is_some();
-        let alpha = dimaio::alpha_of(phi, self.cfg.impedance.delta_rad);
 
         // Heel (rear end of the cutting face) in (r, z), from the chord frame.
         let (sp, cp) = phi.sin_cos();
@@ -122,7 +123,7 @@ impl Soil {
             }
         } else if diggable && z < self.profile.surface_at(r) {
             self.profile.begin_pass();
-            self.centre = Some(dimaio::centre_at(r, z, alpha));
+            self.centre = Some(dimaio::centre_at(r, z, dimaio::alpha_of(phi, self.cfg.impedance.delta_rad)));
         }
 
         let mut out = SoilWrench { lambda: 1.0, valid_input: true, ..SoilWrench::default() };
@@ -192,7 +193,7 @@ impl Soil {
         }
 
         // Dumping: curled open out of the soil, the load leaves the bucket.
-        if self.centre.is_none() && self.v_load_m3 > 0.0 && cp <= self.cfg.dump.phi_open_rad.cos() {
+        if self.centre.is_none() && self.v_load_m3 > 0.0 && cp <= self.cos_open {
             let dv = self.v_load_m3.min(self.cfg.bucket.capacity_m3 / self.cfg.dump.time_s * dt_s);
             let spilled_back = in_sector && self.profile.spill(r, self.cfg.dump.spill_half_width_m, dv);
             if !spilled_back {
