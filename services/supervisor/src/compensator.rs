@@ -161,8 +161,8 @@ mod tests {
 
     /// G_CQ(jω) of Eq. 4.55.
     fn g_cq(p: &DoubleLeadPiParams, w: f64) -> crate::tustin::Complex {
-        let pi = crate::tustin::Complex::new(1.0, w / p.omega_pi).div(crate::tustin::Complex::new(0.0, w));
-        p.lead_tf().eval_jw(w).mul(pi).scale(p.k_q)
+        let pi = crate::tustin::Complex::new(1.0, w / p.omega_pi) / crate::tustin::Complex::new(0.0, w);
+        (p.lead_tf().eval_jw(w) * pi).scale(p.k_q)
     }
 
     #[test]

@@ -92,8 +92,9 @@ impl StateFilterConfig {
 pub struct DeadZoneConfig {
     /// Δ_v for boom, stick, bucket (m/s); 0 disables. Range [0, 0.05].
     pub delta_v_m_s: f64,
-    /// Δ for the swing (rad/s); absent → Δ_v divided by the swing cylinders' lever
-    /// |∂y1a/∂θ1| + |∂y1b/∂θ1| at θ1 = 0, i.e. the same 1 mm/s at the cylinders. Range [0, 0.5].
+    /// Δ for the swing (rad/s); absent → Δ_v divided by the larger swing-cylinder lever
+    /// max(|∂y1a/∂θ1|, |∂y1b/∂θ1|) at θ1 = 0, i.e. the same 1 mm/s at the faster cylinder.
+    /// Range [0, 0.5].
     pub delta_swing_rad_s: Option<f64>,
 }
 
@@ -339,8 +340,7 @@ mod tests {
         let mut c = SupervisorConfig::default();
         c.state_filter.cutoff_hz = f64::NAN;
         assert!(c.validate().unwrap_err().to_string().contains("state_filter.cutoff_hz"));
-        let mut c = SupervisorConfig::default();
-        c.constant_pressure_pa = 20e6;
+        let c = SupervisorConfig { constant_pressure_pa: 20e6, ..Default::default() };
         assert!(c.validate().unwrap_err().to_string().contains("constant_pressure_pa"));
     }
 }

@@ -5,6 +5,21 @@
 //!
 //! Pure library: no IPC, no clock, no allocation on the cycle. The process wrapper is
 //! `src/main.rs`.
+//!
+//! | module | what | thesis |
+//! |---|---|---|
+//! | [`tustin`] | second-order transfer functions, Tustin biquads | §4.4.2 |
+//! | [`state_filter`] | y_f, v_f from the measured position | Eq. 4.53–4.54 |
+//! | [`dead_zone`] | input dead-zone v*_dc | Eq. 4.56–4.57 |
+//! | [`vel2flow`] | velocity → pump-fed flow by direction, twin swing cylinders | Fig. 4.30, Eq. 3.72 |
+//! | [`compensator`] | double-lead-PI G_CQ with direction-dependent anti-windup | Eq. 4.55, Table 4.1 |
+//! | [`valve_map`] | inverse dead band, Q (or Q, ΔP) → spool → PVES voltage | Fig. 4.12, Eq. 4.1 |
+//! | [`flow_limiter`] | shared γ keeping Q_bypass ≥ Q_min | §4.3.3 |
+//! | [`load_sense`] | P_LSi, MWMF with sub-intervals, fall-rate limit, P_sd | §4.3.4, Eq. 4.44 |
+//! | [`relief_map`] | P_s(V_p, Q_bypass) fit, inverse, TOML | §4.3.4, Fig. 4.13–4.14 |
+//! | [`config`] | [`SupervisorConfig`], regulator modes | Table 4.1, §4.2.2 |
+//! | [`supervisor`] | the composed 1 kHz [`Supervisor`] | Fig. 4.30 |
+//! | [`loop_analysis`] | margins and Bode data of the velocity loop | Fig. 4.32 |
 
 pub mod compensator;
 pub mod config;

@@ -192,7 +192,7 @@ impl LoadSense {
     pub fn new(params: LoadSenseParams, period_s: f64) -> Result<Self, LoadSenseError> {
         let err = |field, value| LoadSenseError { field, value };
         let sub_len = (params.window_s / period_s / MWMF_SUB_INTERVALS as f64).round();
-        if !(sub_len.is_finite() && sub_len >= 1.0 && sub_len < 1e7) {
+        if !(1.0..1e7).contains(&sub_len) {
             return Err(err("window_s", params.window_s));
         }
         let mwmf = Mwmf::new(sub_len as usize).ok_or(err("window_s", params.window_s))?;

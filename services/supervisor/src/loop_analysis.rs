@@ -157,11 +157,11 @@ impl LoopModel {
         let lead = Biquad::tustin(&p.lead_tf(), t)?.eval_z(w, t);
         // Trapezoidal PI: K_Q (1/ω_PI + (T/2)(1 + z⁻¹)/(1 − z⁻¹)).
         let z1 = Complex::from_phase(-w * t);
-        let integ = Complex::ONE.add(z1).div(Complex::ONE.add(z1.scale(-1.0))).scale(0.5 * t);
-        let pi = integ.add(Complex::new(1.0 / p.omega_pi, 0.0)).scale(p.k_q);
+        let integ = ((Complex::ONE + z1) / (Complex::ONE + z1.scale(-1.0))).scale(0.5 * t);
+        let pi = (integ + Complex::new(1.0 / p.omega_pi, 0.0)).scale(p.k_q);
         let filt = Biquad::tustin(&Tf2::low_pass(self.omega_f, self.zeta_f), t)?.eval_z(w, t);
-        let spool = self.spool.rational().eval_jw(w).mul(Complex::from_phase(-w * self.spool.delay_s));
-        Ok(lead.mul(pi).mul(filt).mul(spool).scale(self.k_flow))
+        let spool = self.spool.rational().eval_jw(w) * Complex::from_phase(-w * self.spool.delay_s);
+        Ok((lead * pi * filt * spool).scale(self.k_flow))
     }
 
     /// Bode data on `n` log-spaced frequencies in [lo_hz, hi_hz].
@@ -252,15 +252,11 @@ mod tests {
         let p = m.compensator;
         for hz in [0.05, 0.8, 7.0, 10.8, 30.0] {
             let w = 2.0 * std::f64::consts::PI * hz;
-            let s_pi = Complex::new(1.0, w / p.omega_pi).div(Complex::new(0.0, w));
-            let direct = p
-                .lead_tf()
-                .eval_jw(w)
-                .mul(s_pi)
-                .scale(p.k_q)
-                .mul(m.spool.rational().eval_jw(w))
-                .mul(Complex::from_phase(-w * m.spool.delay_s))
-                .mul(Tf2::low_pass(m.omega_f, m.zeta_f).eval_jw(w));
+            let s_pi = Complex::new(1.0, w / p.omega_pi) / Complex::new(0.0, w);
+            let lead = p.lead_tf().eval_jw(w);
+            let spool = m.spool.rational().eval_jw(w) * Complex::from_phase(-w * m.spool.delay_s);
+            let filt = Tf2::low_pass(m.omega_f, m.zeta_f).eval_jw(w);
+            let direct = (lead * s_pi).scale(p.k_q) * spool * filt;
             let l = m.loop_gain(w);
             assert!((l.re - direct.re).abs() < 1e-9 * direct.abs() && (l.im - direct.im).abs() < 1e-9 * direct.abs());
         }
@@ -274,7 +270,7 @@ mod tests {
             let c = m.loop_gain(w);
             let d = m.loop_gain_discrete(w).unwrap();
             assert!((d.abs() / c.abs() - 1.0).abs() < 0.03, "{hz} Hz: {} vs {}", d.abs(), c.abs());
-            assert!((d.div(c)).arg().abs() < 0.03, "{hz} Hz phase");
+            assert!((d / c).arg().abs() < 0.03, "{hz} Hz phase");
         }
     }
 

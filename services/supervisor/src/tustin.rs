@@ -27,13 +27,6 @@ impl Complex {
     pub fn from_phase(theta: f64) -> Self {
         Self { re: theta.cos(), im: theta.sin() }
     }
-    pub fn mul(self, o: Complex) -> Complex {
-        Complex { re: self.re * o.re - self.im * o.im, im: self.re * o.im + self.im * o.re }
-    }
-    pub fn div(self, o: Complex) -> Complex {
-        let d = o.re * o.re + o.im * o.im;
-        Complex { re: (self.re * o.re + self.im * o.im) / d, im: (self.im * o.re - self.re * o.im) / d }
-    }
     pub fn scale(self, k: f64) -> Complex {
         Complex { re: self.re * k, im: self.im * k }
     }
@@ -79,7 +72,7 @@ impl Tf2 {
     /// Value at s = jω.
     pub fn eval_jw(&self, omega: f64) -> Complex {
         let poly = |c: &[f64; 3]| Complex::new(c[0] - c[2] * omega * omega, c[1] * omega);
-        poly(&self.num).div(poly(&self.den))
+        poly(&self.num) / poly(&self.den)
     }
 
     /// Static gain H(0) (infinite for a pole at the origin).
@@ -153,16 +146,32 @@ impl Biquad {
     /// Value of the discrete transfer function at z = e^{jωT}.
     pub fn eval_z(&self, omega: f64, period_s: f64) -> Complex {
         let z1 = Complex::from_phase(-omega * period_s);
-        let z2 = z1.mul(z1);
-        let num = Complex::new(self.n[0], 0.0).add(z1.scale(self.n[1])).add(z2.scale(self.n[2]));
-        let den = Complex::ONE.add(z1.scale(self.d[0])).add(z2.scale(self.d[1]));
-        num.div(den)
+        let z2 = z1 * z1;
+        let num = Complex::new(self.n[0], 0.0) + z1.scale(self.n[1]) + z2.scale(self.n[2]);
+        let den = Complex::ONE + z1.scale(self.d[0]) + z2.scale(self.d[1]);
+        num / den
     }
 }
 
-impl Complex {
-    pub fn add(self, o: Complex) -> Complex {
+impl std::ops::Add for Complex {
+    type Output = Complex;
+    fn add(self, o: Complex) -> Complex {
         Complex { re: self.re + o.re, im: self.im + o.im }
+    }
+}
+
+impl std::ops::Mul for Complex {
+    type Output = Complex;
+    fn mul(self, o: Complex) -> Complex {
+        Complex { re: self.re * o.re - self.im * o.im, im: self.re * o.im + self.im * o.re }
+    }
+}
+
+impl std::ops::Div for Complex {
+    type Output = Complex;
+    fn div(self, o: Complex) -> Complex {
+        let d = o.re * o.re + o.im * o.im;
+        Complex { re: (self.re * o.re + self.im * o.im) / d, im: (self.im * o.re - self.re * o.im) / d }
     }
 }
 
