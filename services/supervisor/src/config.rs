@@ -329,6 +329,21 @@ mod tests {
     }
 
     #[test]
+    fn a_calibrated_relief_map_lives_in_the_config() {
+        let c = SupervisorConfig { relief_map: Some(ReliefMap::nominal()), ..Default::default() };
+        let s = c.to_toml_string().unwrap();
+        assert!(s.contains("[relief_map]"), "{s}");
+        assert_eq!(SupervisorConfig::from_toml_str(&s).unwrap(), c);
+        // A broken table is caught by validate, naming the map's field.
+        let mut bad = c.clone();
+        if let Some(m) = bad.relief_map.as_mut() {
+            m.voltage_nodes_v[3] = 0.0;
+        }
+        let e = bad.validate().unwrap_err().to_string();
+        assert!(e.contains("voltage_nodes_v"), "{e}");
+    }
+
+    #[test]
     fn unknown_fields_and_out_of_range_values_are_named() {
         let e = SupervisorConfig::from_toml_str("k_pp = 5.0\n").unwrap_err();
         assert!(e.to_string().contains("k_pp"), "{e}");
