@@ -105,7 +105,7 @@ pub(crate) fn centre_at(r: f64, z: f64, alpha: f64) -> StiffnessCentre {
 }
 
 /// One step in the soil: move the centre (Eq. 6.9–6.10), compute damping and stiffness
-/// (Eq. 6.3–6.6), test shear-off (Eq. 6.7). `tip` = [θ, r, z, φ], `rate` its rates.
+/// (Eq. 6.3–6.6), test shear-off (Eq. 6.7). `tip` = [θ, r, z, φ], `rate` = [v_θ, ṙ, ż, φ̇].
 pub(crate) fn step(
     p: &ImpedanceConfig,
     centre: &mut StiffnessCentre,
@@ -137,7 +137,7 @@ pub(crate) fn step(
     let fb_t = -sp * p.damping_t_ns_per_m3 * v_t;
     let fb_n = -sp * p.damping_n_ns_per_m3 * v_n;
     let tau_b = -sp * p.damping_alpha_nms_per_m2 * rate[3];
-    let f_swing = -sp * p.damping_swing_ns_per_m3 * tip[1] * rate[0];
+    let f_swing = -sp * p.damping_swing_ns_per_m3 * rate[0];
 
     let mut fk_t = -p.stiffness_n_per_m * e_t;
     let mut fk_n = -p.stiffness_n_per_m * e_n;

@@ -7,12 +7,14 @@ use serde::{Deserialize, Serialize};
 ///
 /// Arrays follow the project convention `[θ, r, z, φ]`: swing angle θ (rad), radius r (m) and
 /// height z (m) of the tip (z = 0 at the boom pin), absolute bucket angle φ = θ2 + θ3 + θ4 − π
-/// (rad, Eq. 3.9: the direction of the chord from the tip to the wrist P03).
+/// (rad, Eq. 3.9: the direction of the chord from the tip to the wrist P03, any branch).
+/// The rates are the task velocity of `henre-machine` (first row of Eq. 3.31): the swing entry
+/// is the tangential speed v_θ = r·θ̇1 (m/s), not θ̇1.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
 pub struct TipKinematics {
     /// `[θ, r, z, φ]` (rad, m, m, rad).
     pub pose: [f64; 4],
-    /// `[θ̇, ṙ, ż, φ̇]` (rad/s, m/s, m/s, rad/s).
+    /// `[v_θ = r·θ̇, ṙ, ż, φ̇]` (m/s, m/s, m/s, rad/s).
     pub rate: [f64; 4],
 }
 
@@ -30,10 +32,11 @@ impl TipKinematics {
 
 /// A planar wrench on the bucket, applied at the tip.
 ///
-/// Power delivered to the bucket is `f_swing·r·θ̇ + f_r·ṙ + f_z·ż + τ_φ·φ̇`; positive τ_φ turns
-/// the bucket towards larger φ. The plant maps it to joint torques with the distal cylindrical
-/// Jacobian (SPEC §2, `J_dcyl`, whose first row is the tangential speed r·θ̇1): τ = Jᵀ·F with
-/// `F = as_array()`.
+/// Power delivered to the bucket is `f_swing·v_θ + f_r·ṙ + f_z·ż + τ_φ·φ̇`; positive τ_φ turns
+/// the bucket towards larger φ. `as_array()` is the task force `[F_θ, F_r, F_z, τ_φ]` dual to
+/// the task velocity of the distal cylindrical Jacobian (SPEC §2, `J_dcyl`, whose first row is
+/// the tangential speed r·θ̇1), so joint torques are τ = Jᵀ·F
+/// (`henre_machine::TaskJacobian::joint_torques`).
 #[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
 pub struct Wrench {
     /// Force along the swing direction at the tip (N), positive towards +θ.
@@ -63,7 +66,7 @@ impl Wrench {
 
     /// Power this wrench delivers to the bucket moving with `tip` (W).
     pub fn power_w(&self, tip: &TipKinematics) -> f64 {
-        self.f_swing_n * tip.pose[1] * tip.rate[0]
+        self.f_swing_n * tip.rate[0]
             + self.f_r_n * tip.rate[1]
             + self.f_z_n * tip.rate[2]
             + self.tau_phi_nm * tip.rate[3]

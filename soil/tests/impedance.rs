@@ -238,3 +238,23 @@ fn step_size_consistency() {
     assert!((v1 - v2).abs() < 0.01 * v2, "fill {v1} vs {v2} m³");
     assert!((r1 - r2).abs() < 0.01 * r2);
 }
+
+/// Swinging a buried bucket meets sideways resistance (ours: damping only, so it only
+/// dissipates), and swinging out of the trench sector leaves the soil.
+#[test]
+fn swinging_in_the_soil_resists_and_leaving_the_sector_ends_the_pass() {
+    let cfg = SoilConfig::default();
+    let mut soil = Soil::new(&cfg).unwrap();
+    let r = 2.0;
+    let omega = 0.2; // rad/s → v_θ = r·ω
+    let s =
+        path(&mut soil, |t| TipKinematics::new([omega * t, r, GROUND - 0.2, 2.0], [r * omega, 0.0, 0.0, 0.0]), 2.0, DT);
+    let inside: Vec<_> = s.iter().filter(|x| x.tip.pose[0] <= cfg.ground.trench_half_angle_rad).collect();
+    assert!(inside.iter().skip(1).all(|x| x.w.in_soil && x.w.soil.f_swing_n < 0.0));
+    assert!(inside.iter().all(|x| x.w.soil.power_w(&x.tip) <= 1e-12));
+    let outside = s.iter().filter(|x| x.tip.pose[0] > cfg.ground.trench_half_angle_rad + 1e-9);
+    assert!(
+        outside.clone().count() > 100
+            && outside.into_iter().all(|x| !x.w.in_soil && x.w.soil == henre_soil::Wrench::ZERO)
+    );
+}

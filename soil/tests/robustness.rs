@@ -20,8 +20,10 @@ fn scripted(soil: &mut Soil) -> Vec<Sample> {
                 let u = t - 4.0;
                 (0.0, 1.85, GROUND - 0.25 + 0.6 * u, 1.3, [0.0, 0.0, 0.6, 0.0])
             } else {
+                // Swing out and curl open; the swing rate is the tangential speed r·θ̇.
                 let u = (t - 5.0).min(1.0);
-                (u, 1.85, GROUND + 0.35, 1.3 + 1.6 * u, [1.0, 0.0, 0.0, 1.6])
+                let rates = if t < 6.0 { [1.85, 0.0, 0.0, 1.6] } else { [0.0; 4] };
+                (u, 1.85, GROUND + 0.35, 1.3 + 1.6 * u, rates)
             };
             TipKinematics::new([theta, r, z, phi], rates)
         },
