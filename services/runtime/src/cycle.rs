@@ -415,11 +415,20 @@ impl Cycle {
         inputs: &mut [&mut dyn Awaitable],
         offset_ns: u64,
     ) -> Result<bool, IpcError> {
-        let deadline =
-            if tick.lockstep { monotonic_ns() + self.timing.stall_ns } else { tick.boundary_ns() + offset_ns };
+        let deadline = if tick.lockstep {
+            monotonic_ns() + self.timing.stall_ns
+        } else if self.mid_missed {
+            (tick.boundary_ns() + offset_ns).min(monotonic_ns() + DEGRADED_SPIN_NS)
+        } else {
+            tick.boundary_ns() + offset_ns
+        };
         let ok = self.wait_inputs(inputs, tick.k, deadline, false)?;
-        if !ok && tick.lockstep && !self.stop.is_set() {
-            self.stalls += 1;
+        if tick.lockstep {
+            if !ok && !self.stop.is_set() {
+                self.stalls += 1;
+            }
+        } else {
+            self.mid_missed = !ok;
         }
         Ok(ok)
     }

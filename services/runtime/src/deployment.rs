@@ -310,6 +310,29 @@ impl DeploymentFile {
         Ok(value)
     }
 
+    /// A service section of a type that does not implement [`Section`] (its library validates
+    /// it its own way): deserialised only, defaults if absent; the caller validates.
+    pub fn section_as<T: DeserializeOwned + Default>(&self, service: ServiceId) -> Result<T, ConfigError> {
+        let name = service.name();
+        match self.sections.get(name) {
+            None => Ok(T::default()),
+            Some(v) => v.clone().try_into().map_err(|e: toml::de::Error| ConfigError::Parse {
+                origin: self.origin.clone(),
+                message: format!("[{name}]: {e}"),
+            }),
+        }
+    }
+
+    /// A section error found by a library's own validation, attributed to this file and section.
+    pub fn section_error(&self, service: ServiceId, message: impl std::fmt::Display) -> ConfigError {
+        ConfigError::Parse { origin: self.origin.clone(), message: format!("[{}]: {message}", service.name()) }
+    }
+
+    /// The machine file named in `[deployment].machine`, resolved, if any.
+    pub fn machine_path(&self) -> Option<PathBuf> {
+        self.deployment.machine.as_ref().map(|m| self.resolve(m))
+    }
+
     /// The raw TOML of a service section, if present (for tools that re-emit it).
     pub fn raw_section(&self, service: ServiceId) -> Option<&toml::Value> {
         self.sections.get(service.name())

@@ -1,6 +1,58 @@
-//! `henre-supervisor`: the process wrapper (not yet wired).
+//! `henre-supervisor`: the hydraulic supervisor process (Fig. 4.30 per cylinder, flow limiter,
+//! electronic load sensing with the MWMF, relief-valve map) over iceoryx2.
+//!
+//! Clocked by the sensor frame of tick k (lockstep trigger; in real time it wakes on the period
+//! boundary and spins briefly for it), with the planner's cylinder command of the same tick.
+//! The valve command carries `origin_ns` = the sensor frame's stamp (chain latency).
+//! The `[supervisor]` section of the deployment file is the library's `SupervisorConfig`;
+//! the machine comes from `[deployment].machine` (default: the embedded JD 47).
 
-fn main() {
-    eprintln!("henre-supervisor: not wired yet");
-    std::process::exit(2);
+use anyhow::Context;
+use henre_machine::Machine;
+use henre_runtime::Runtime;
+use henre_shared_types::{CylinderCommand, SensorFrame, ServiceId, ServiceState, ValveCommand, topic};
+use henre_supervisor::{Supervisor, SupervisorConfig};
+
+fn main() -> anyhow::Result<()> {
+    let rt = Runtime::start(ServiceId::Supervisor)?;
+    if let Some(a) = rt.args.first() {
+        anyhow::bail!("henre-supervisor: unknown option {a:?}");
+    }
+    let cfg: SupervisorConfig = rt.file.section_as(ServiceId::Supervisor)?;
+    cfg.validate().map_err(|e| rt.file.section_error(ServiceId::Supervisor, e))?;
+    let machine = match rt.file.machine_path() {
+        Some(p) => Machine::from_file(&p).with_context(|| format!("machine file {}", p.display()))?,
+        None => Machine::jd47(),
+    };
+    let mut sup = Supervisor::new(&cfg, &machine).context("building the supervisor")?;
+    let ls = rt.is_lockstep();
+    let ipc = &rt.ipc;
+    let mut sensors = ipc.input::<SensorFrame>(topic::SENSOR_FRAME, 0)?.awaited().trigger_if(ls);
+    let mut command = ipc.input::<CylinderCommand>(topic::CYLINDER_COMMAND, 0)?.awaited();
+    let mut out = ipc.output::<ValveCommand>(topic::VALVE_COMMAND, ServiceId::Supervisor)?;
+    let mut cycle = rt.cycle()?;
+    cycle.set_state(ServiceState::Syncing);
+    rt.ready();
+    while let Some(tick) = cycle.next(&mut [&mut sensors, &mut command])? {
+        let s = sensors.get(&tick);
+        let c = command.get(&tick);
+        let (mut v, origin, state) = match (s, c) {
+            (Some(s), Some(c)) => {
+                let before = sup.faults();
+                let v = sup.step(s, c);
+                let after = sup.faults();
+                // A rejected input this cycle means a neutral output: report Holding.
+                let rejected =
+                    after.sensor + after.command + after.numeric > before.sensor + before.command + before.numeric;
+                (v, s.header.stamp_ns, if rejected { ServiceState::Holding } else { ServiceState::Healthy })
+            }
+            (Some(s), None) => (sup.neutral_command(), s.header.stamp_ns, ServiceState::Syncing),
+            _ => (sup.neutral_command(), 0, ServiceState::Syncing),
+        };
+        out.publish(&mut v, &tick, origin)?;
+        let f = sup.faults();
+        cycle.set_input_faults(f.sensor + f.command + f.numeric);
+        cycle.set_state(state);
+    }
+    Ok(())
 }
