@@ -104,6 +104,10 @@ impl<'a> Panel<'a> {
         self.x_scale = Scale::Log;
         self
     }
+    pub fn x_range(mut self, lo: f64, hi: f64) -> Self {
+        self.x_range = Some((lo, hi));
+        self
+    }
     pub fn y_range(mut self, lo: f64, hi: f64) -> Self {
         self.y_range = Some((lo, hi));
         self
@@ -154,8 +158,9 @@ fn draw_panel(
     let fitted_x = match panel.x_scale {
         Scale::Linear => finite_range(xs),
         Scale::Log => {
-            let pos: Vec<f64> = xs.copied().filter(|v| *v > 0.0).collect();
-            finite_range(pos.iter()).map(|(lo, hi)| (lo.max(1e-12), hi))
+            // Fit on log10(x) so the padding is multiplicative and the lower bound stays > 0.
+            let logs: Vec<f64> = xs.copied().filter(|v| *v > 0.0).map(f64::log10).collect();
+            finite_range(logs.iter()).map(|(lo, hi)| (10f64.powf(lo), 10f64.powf(hi)))
         }
     };
     let (x_lo, x_hi) = panel.x_range.or(fitted_x).ok_or_else(|| PlotError::Empty(panel.title.to_string()))?;
