@@ -266,10 +266,10 @@ impl WorkspaceGeometry {
     /// Nearest point of R00 ∩ {r ≥ r_w} (r_w = −∞: no radius constraint) to p.
     fn project(&self, dh: &DhParameters, p: [f64; 2], r_w: f64) -> Option<Candidate> {
         let free = Region::default();
-        if p[0] >= r_w {
-            if let Some((t2, t3)) = self.inside(dh, p) {
-                return Some(Candidate { t2, t3, region: free, dist2: 0.0 });
-            }
+        if p[0] >= r_w
+            && let Some((t2, t3)) = self.inside(dh, p)
+        {
+            return Some(Candidate { t2, t3, region: free, dist2: 0.0 });
         }
         let ok_r = |q: [f64; 2]| q[0] >= r_w - 1e-12;
         let mut best: Option<Candidate> = None;
@@ -483,6 +483,50 @@ impl GradientIk {
         Eval { e, j: [[-s24, -s34, -t.as4], [c24, c34, t.ac4], [1.0, 1.0, 1.0]], r, cost }
     }
 
+    /// Bring a box-feasible Ξ back onto r ≥ r_min by Newton steps along ∂Ξ/∂r (the linearised
+    /// constraint of Eq. 3.62–3.65), keeping the box.
+    fn restore_r_min(
+        &self,
+        machine: &Machine,
+        target: &TaskPose,
+        point: ControlPoint,
+        mut q: [f64; 4],
+    ) -> ([f64; 4], Eval) {
+        let (lim, dh, a4) = (&machine.limits, &machine.dh, point.a4(&machine.dh));
+        let mut ev = self.eval(dh, target, &q, a4);
+        for k in 0..6 {
+            if ev.r >= lim.r_min_m - 1e-13 {
+                break;
+            }
+            let dr = lim.r_min_m - ev.r;
+            // first along ∂Ξ/∂r at constant z and φ; where a bound blocks that, along the
+            // gradient of r over the joints that can still move
+            let col = if k < 2 { machine.jacobian(&q, point).joint_velocity(&[0.0, 1.0, 0.0, 0.0]) } else { None };
+            let step = match col {
+                Some(c) => [c[1] * dr, c[2] * dr, c[3] * dr],
+                None => {
+                    let mut gr = ev.j[0];
+                    for i in 0..3 {
+                        let x = q[i + 1];
+                        if (x <= lim.min[i + 1] && gr[i] < 0.0) || (x >= lim.max[i + 1] && gr[i] > 0.0) {
+                            gr[i] = 0.0;
+                        }
+                    }
+                    let n2 = dot3(&gr, &gr);
+                    if n2 <= 0.0 {
+                        break;
+                    }
+                    [gr[0] * dr / n2, gr[1] * dr / n2, gr[2] * dr / n2]
+                }
+            };
+            for i in 1..4 {
+                q[i] = (q[i] + step[i - 1]).clamp(lim.min[i], lim.max[i]);
+            }
+            ev = self.eval(dh, target, &q, a4);
+        }
+        (q, ev)
+    }
+
     /// Solve for one target: warm start, `iterations` projected descent steps, feasibility check.
     pub fn solve(&mut self, machine: &Machine, target: &TaskPose, point: ControlPoint) -> Result<IkSolution, IkError> {
         if let Some((field, value)) = target.first_non_finite() {
@@ -559,64 +603,41 @@ impl GradientIk {
                 }
             }
             let tr = h[0][0] + h[1][1] + h[2][2];
-            let mut free = [true; 3];
-            for i in 0..3 {
-                let x = q[i + 1];
-                if (x <= lo[i] + 1e-12 && g[i] > 0.0) || (x >= hi[i] - 1e-12 && g[i] < 0.0) {
-                    free[i] = false;
-                }
+            for (i, row) in h.iter_mut().enumerate() {
+                row[i] += 1e-10 * tr + 1e-300;
             }
-            // reduced, lightly damped system: fixed variables get identity rows
-            let mut m = [[0.0; 3]; 3];
-            let mut rhs = [0.0; 3];
-            for a in 0..3 {
-                if free[a] {
-                    rhs[a] = -g[a];
-                    for b in 0..3 {
-                        m[a][b] = if free[b] { h[a][b] } else { 0.0 };
-                    }
-                    m[a][a] += 1e-10 * tr + 1e-300;
-                } else {
-                    m[a][a] = 1.0;
-                }
-            }
-            let Some(minv) = inv3(&m) else { break };
-            let mut d = mul3(&minv, &rhs);
-            // linearised r_min (Eq. 3.62–3.65): keep aᵀd ≥ r_min − r with a = ∂r/∂Ξ
-            let mut grad_r = [ev.j[0][0], ev.j[0][1], ev.j[0][2]];
-            for i in 0..3 {
-                if !free[i] {
-                    grad_r[i] = 0.0;
-                }
-            }
-            let need = r_min - ev.r;
-            let ad = dot3(&grad_r, &d);
-            if ad < need && (ev.r <= r_min + 1e-6 || ev.r + ad < r_min) {
-                let hia = mul3(&minv, &grad_r);
-                let den = dot3(&grad_r, &hia);
-                if den > 0.0 {
-                    let k = (need - ad) / den;
-                    for i in 0..3 {
-                        d[i] += k * hia[i];
-                    }
-                }
-            }
-            // backtracking on L (plus a penalty on r_min violation) with box projection
-            let merit = |e: &Eval| e.cost + 1e6 * (r_min - e.r).max(0.0).powi(2);
+            // the Gauss–Newton step: the quadratic model of L minimised over the box and the
+            // linearised r_min constraint r + (∂r/∂Ξ)·δ ≥ r_min (Eq. 3.51–3.65)
+            let grad_r = [ev.j[0][0], ev.j[0][1], ev.j[0][2]];
+            let box_lo = [lo[0] - q[1], lo[1] - q[2], lo[2] - q[3]];
+            let box_hi = [hi[0] - q[1], hi[1] - q[2], hi[2] - q[3]];
+            let Some(d) = qp_step(&h, &g, &box_lo, &box_hi, &grad_r, r_min - ev.r) else { break };
+            let d_free = inv3(&h).map(|hi| {
+                let x = mul3(&hi, &g);
+                [-x[0], -x[1], -x[2]]
+            });
+            // backtracking on L (plus a penalty on r_min violation) along the projected path:
+            // first the step on the face, then the free Gauss–Newton step, then steepest descent
+            // (Eq. 3.48), so that a non-stationary point always makes progress
+            let merit = |e: &Eval| e.cost + 1e6 * (r_min - 1e-12 - e.r).max(0.0);
             let m0 = merit(&ev);
-            let mut step = 1.0;
+            let scale = 1.0 / (tr + 1e-300);
+            let steepest = [-g[0] * scale, -g[1] * scale, -g[2] * scale];
             let mut accepted = None;
-            for _ in 0..6 {
-                let mut trial = q;
-                for i in 0..3 {
-                    trial[i + 1] = (q[i + 1] + step * d[i]).clamp(lo[i], hi[i]);
+            'search: for dir in [Some(d), d_free, Some(steepest)].into_iter().flatten() {
+                let mut step = 1.0;
+                for _ in 0..8 {
+                    let mut trial = q;
+                    for i in 0..3 {
+                        trial[i + 1] = (q[i + 1] + step * dir[i]).clamp(lo[i], hi[i]);
+                    }
+                    let (trial, et) = self.restore_r_min(machine, target, point, trial);
+                    if merit(&et) < m0 {
+                        accepted = Some((trial, et));
+                        break 'search;
+                    }
+                    step *= 0.5;
                 }
-                let et = self.eval(dh, target, &trial, a4);
-                if merit(&et) < m0 {
-                    accepted = Some((trial, et));
-                    break;
-                }
-                step *= 0.5;
             }
             let Some((trial, et)) = accepted else { break };
             let converged = (m0 - merit(&et)) <= 1e-15 * (1.0 + m0);
@@ -626,19 +647,7 @@ impl GradientIk {
                 break;
             }
         }
-        // final feasibility: Newton on r along ∂Ξ/∂r (Eq. 3.64) if the wrist/tip is inside r_min
-        for _ in 0..4 {
-            if ev.r >= r_min {
-                break;
-            }
-            let jac = machine.jacobian(&q, point);
-            let Some(col) = jac.joint_velocity(&[0.0, 1.0, 0.0, 0.0]) else { break };
-            let dr = r_min - ev.r + 1e-12;
-            for i in 0..3 {
-                q[i + 1] = (q[i + 1] + col[i + 1] * dr).clamp(lo[i], hi[i]);
-            }
-            ev = self.eval(dh, target, &q, a4);
-        }
+        let (q, ev) = self.restore_r_min(machine, target, point, q);
         let mut active = swing_bits;
         for i in 1..4 {
             if q[i] <= lim.min[i] + 1e-9 {
@@ -688,6 +697,111 @@ fn inv3(m: &[[f64; 3]; 3]) -> Option<[[f64; 3]; 3]> {
     ])
 }
 
+/// min ½ δᵀHδ + gᵀδ subject to lo ≤ δ ≤ hi and aᵀδ ≥ c, by the primal active-set method
+/// (Nocedal & Wright, Alg. 16.3) from the feasible δ = 0 (lo ≤ 0 ≤ hi, c ≤ 0 is assumed; a
+/// positive c is treated as 0 — the caller restores r ≥ r_min). 3 variables, 7 constraints,
+/// bounded work. H must be symmetric positive definite.
+fn qp_step(h: &[[f64; 3]; 3], g: &[f64; 3], lo: &[f64; 3], hi: &[f64; 3], a: &[f64; 3], c: f64) -> Option<[f64; 3]> {
+    let hinv = inv3(h)?;
+    let c = c.min(0.0);
+    // constraint k: row(k)·δ ≥ rhs(k); 0..3 lower bounds, 3..6 upper bounds, 6 r_min
+    let row = |k: usize| -> [f64; 3] {
+        let mut r = [0.0; 3];
+        match k {
+            0..=2 => r[k] = 1.0,
+            3..=5 => r[k - 3] = -1.0,
+            _ => r = *a,
+        }
+        r
+    };
+    let rhs = |k: usize| match k {
+        0..=2 => lo[k].min(0.0),
+        3..=5 => -hi[k - 3].max(0.0),
+        _ => c,
+    };
+    let mut work = [usize::MAX; 3];
+    let mut n = 0usize;
+    for k in 0..7 {
+        if n < 3 && rhs(k) > -1e-13 {
+            work[n] = k;
+            n += 1;
+        }
+    }
+    let mut delta = [0.0; 3];
+    for _ in 0..16 {
+        // equality-constrained step p from δ on the working set: C_W p = 0
+        let grad = [dot3(&h[0], &delta) + g[0], dot3(&h[1], &delta) + g[1], dot3(&h[2], &delta) + g[2]];
+        let hg = mul3(&hinv, &grad);
+        let hc: [[f64; 3]; 3] = std::array::from_fn(|i| if i < n { mul3(&hinv, &row(work[i])) } else { [0.0; 3] });
+        let mut mu = [0.0; 3];
+        if n > 0 {
+            let mut s = [[0.0; 3]; 3];
+            let mut b = [0.0; 3];
+            for i in 0..3 {
+                if i < n {
+                    let ri = row(work[i]);
+                    for j in 0..n {
+                        s[i][j] = dot3(&ri, &hc[j]);
+                    }
+                    b[i] = dot3(&ri, &hg);
+                } else {
+                    s[i][i] = 1.0;
+                }
+            }
+            let Some(si) = inv3(&s) else {
+                // dependent working set: drop the newest constraint
+                n -= 1;
+                continue;
+            };
+            mu = mul3(&si, &b);
+            for m in mu.iter_mut().skip(n) {
+                *m = 0.0;
+            }
+        }
+        let p: [f64; 3] = std::array::from_fn(|k| -hg[k] + (0..n).map(|i| hc[i][k] * mu[i]).sum::<f64>());
+        let pn = p[0].abs() + p[1].abs() + p[2].abs();
+        if pn <= 1e-15 * (1.0 + delta[0].abs() + delta[1].abs() + delta[2].abs()) {
+            // stationary on the working set: done if every multiplier is ≥ 0, else release one
+            match (0..n).filter(|&i| mu[i] < -1e-14).min_by(|&x, &y| mu[x].total_cmp(&mu[y])) {
+                None => return Some(delta),
+                Some(i) => {
+                    work[i] = work[n - 1];
+                    n -= 1;
+                }
+            }
+            continue;
+        }
+        // longest feasible step along p; a blocking constraint joins the working set
+        let mut alpha = 1.0;
+        let mut block = None;
+        for k in 0..7 {
+            if work[..n].contains(&k) {
+                continue;
+            }
+            let rp = dot3(&row(k), &p);
+            if rp < -1e-300 {
+                let t = ((rhs(k) - dot3(&row(k), &delta)) / rp).max(0.0);
+                if t < alpha {
+                    alpha = t;
+                    block = Some(k);
+                }
+            }
+        }
+        for k in 0..3 {
+            delta[k] += alpha * p[k];
+        }
+        match block {
+            Some(k) if n < 3 => {
+                work[n] = k;
+                n += 1;
+            }
+            Some(_) => return Some(delta),
+            None => {}
+        }
+    }
+    Some(delta)
+}
+
 /// A task velocity mapped through the constrained Jacobian.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct ConstrainedVelocity {
@@ -700,8 +814,13 @@ pub struct ConstrainedVelocity {
     pub active: u32,
 }
 
+/// A joint this close to its software limit counts as at the limit (rad).
+pub const LIMIT_TOL_RAD: f64 = 1e-6;
+/// The control point this close to r_min counts as on it (m).
+pub const LIMIT_TOL_M: f64 = 1e-6;
+
 /// Weights of the position-priority least squares in the constrained velocity map (r, z ≫ φ).
-const VEL_W: [f64; 3] = [1.0, 1.0, 1e-4];
+const VEL_W: [f64; 3] = [1.0, 1.0, 1e-9];
 
 impl Machine {
     /// Closed-form constrained inverse kinematics (§3.2.4, Fig. 3.4–3.5): the answer is always
@@ -719,7 +838,11 @@ impl Machine {
         // r_min applies to the control point: for the tip, r3 ≥ r_min + a4 cos φ
         let mut r_w = lim.r_min_m + a4 * pose.phi.cos();
         let mut out = None;
-        for _ in 0..4 {
+        for pass in 0..8 {
+            if pass == 7 {
+                // guaranteed: with the wrist at r ≥ r_min + a4 the tip is at r ≥ r_min for any θ4
+                r_w = lim.r_min_m + a4;
+            }
             let Some(c) = self
                 .ws
                 .project(&self.dh, [r3, z3], r_w)
@@ -730,12 +853,16 @@ impl Machine {
             let (t4, s4) = into_window(PI + pose.phi - c.t2 - c.t3, lim.min[3], lim.max[3]);
             let joints = [t1, c.t2, c.t3, t4];
             let achieved = self.forward(&joints, point);
-            out = Some((joints, achieved, c.region, s4));
-            // with the bucket clamped the tip moves with it: push the wrist out if needed
+            let mut region = c.region;
+            if pass > 0 {
+                region.r_min = true;
+            }
+            out = Some((joints, achieved, region, s4));
+            // with the bucket clamped the tip swings with it: push the wrist out if needed
             if s4 == 0 || achieved.r >= lim.r_min_m - 1e-12 {
                 break;
             }
-            r_w += lim.r_min_m - achieved.r + 1e-12;
+            r_w += lim.r_min_m - achieved.r + 1e-9;
         }
         let Some((joints, achieved, region, s4)) = out else {
             // unreachable for a validated machine (R00 is not empty)
@@ -753,38 +880,59 @@ impl Machine {
     }
 
     /// Constrained velocity mapping (Fig. 3.6–3.7): the joint rates for a task velocity
-    /// `[v_θ, ṙ, ż, φ̇]` at `joints`, with joints at a software limit (within `tol_rad`) and
-    /// r at r_min (within `tol_m`) kept from moving further out. Non-finite input gives zero
-    /// rates with every bit of the offending joints clear (the caller validates its input).
+    /// `[v_θ, ṙ, ż, φ̇]` at `joints`.
+    ///
+    /// - A limit whose bit is set in `active_hint` — pass the [`IkSolution::active`] of the
+    ///   commanded position at the end of this step (x_d + v_d·dt), so that a joint is held
+    ///   before the integration carries it past its limit — is active: the command lies beyond it, so the
+    ///   constrained target does not move across it and that joint's rate (or ṙ at r_min) is 0
+    ///   whichever way the command moves.
+    /// - A joint within [`LIMIT_TOL_RAD`] of a limit (r within [`LIMIT_TOL_M`] of r_min) that is
+    ///   not in the hint is held only if the command pushes it further out.
+    ///
+    /// The remaining joints take the weighted least-squares answer (position before φ), which
+    /// removes the velocity component normal to the active constraint surface. Non-finite input
+    /// gives zero rates.
     pub fn constrained_joint_velocity(
         &self,
         joints: &[f64; 4],
         task_velocity: &[f64; 4],
         point: ControlPoint,
-        tol_rad: f64,
-        tol_m: f64,
+        active_hint: u32,
     ) -> ConstrainedVelocity {
         let zero = ConstrainedVelocity { joint_velocity: [0.0; 4], task_velocity: [0.0; 4], active: 0 };
         if !joints.iter().chain(task_velocity.iter()).all(|v| v.is_finite()) {
             return zero;
         }
         let lim = &self.limits;
+        let hinted = |i: usize| active_hint & (cb::JOINT[i].0 | cb::JOINT[i].1);
+        let at_min = |i: usize| joints[i] <= lim.min[i] + LIMIT_TOL_RAD;
+        let at_max = |i: usize| joints[i] >= lim.max[i] - LIMIT_TOL_RAD;
         let (pose, jac) = self.forward_and_jacobian(joints, point);
         let mut v = *task_velocity;
         let mut active = 0;
-        if pose.r <= lim.r_min_m + tol_m && v[1] < 0.0 {
+        if active_hint & cb::R_MIN != 0 || (pose.r <= lim.r_min_m + LIMIT_TOL_M && v[1] < 0.0) {
             v[1] = 0.0;
             active |= cb::R_MIN;
         }
         // swing
         let mut w1 = if jac.radius_m.abs() > 1e-9 { v[0] / jac.radius_m } else { 0.0 };
-        if (joints[0] <= lim.min[0] + tol_rad && w1 < 0.0) || (joints[0] >= lim.max[0] - tol_rad && w1 > 0.0) {
+        if hinted(0) != 0 {
+            active |= hinted(0);
+            w1 = 0.0;
+        } else if (at_min(0) && w1 < 0.0) || (at_max(0) && w1 > 0.0) {
             active |= if w1 < 0.0 { cb::SWING_MIN } else { cb::SWING_MAX };
             w1 = 0.0;
         }
         let b = jac.block();
         let target = [v[1], v[2], v[3]];
         let mut fixed = [false; 3];
+        for i in 0..3 {
+            if hinted(i + 1) != 0 {
+                fixed[i] = true;
+                active |= hinted(i + 1);
+            }
+        }
         let mut w = [0.0; 3];
         for _ in 0..4 {
             // weighted least squares on the free joints
@@ -803,7 +951,7 @@ impl Machine {
                         }
                     }
                 }
-                m[a][a] += 1e-12;
+                m[a][a] += 1e-12 * m[a][a] + 1e-300;
             }
             w = match inv3(&m) {
                 Some(mi) => mul3(&mi, &rhs),
@@ -811,10 +959,7 @@ impl Machine {
             };
             let mut changed = false;
             for i in 0..3 {
-                let q = joints[i + 1];
-                if !fixed[i]
-                    && ((q <= lim.min[i + 1] + tol_rad && w[i] < 0.0) || (q >= lim.max[i + 1] - tol_rad && w[i] > 0.0))
-                {
+                if !fixed[i] && ((at_min(i + 1) && w[i] < 0.0) || (at_max(i + 1) && w[i] > 0.0)) {
                     fixed[i] = true;
                     active |= if w[i] < 0.0 { cb::JOINT[i + 1].0 } else { cb::JOINT[i + 1].1 };
                     changed = true;

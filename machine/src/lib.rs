@@ -29,6 +29,10 @@
 //! assert_eq!(sol.region.name(), "R0+"); // beyond full reach: stick at its maximum
 //! ```
 
+// Index loops mirror the thesis' matrix notation; `!(x > 0.0)` deliberately routes NaN to the
+// error branch.
+#![allow(clippy::needless_range_loop, clippy::neg_cmp_op_on_partial_ord)]
+
 pub mod constrained;
 mod error;
 mod file;

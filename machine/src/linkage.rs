@@ -156,6 +156,7 @@ pub struct FourBarPins {
 }
 
 impl BucketFourBar {
+    #[allow(clippy::too_many_arguments)] // the eight lengths and angles of Fig. 3.12
     pub(crate) fn new(
         r_ef_m: f64,
         r_fh_m: f64,
@@ -253,11 +254,11 @@ impl BucketFourBar {
             if let Some((_, h)) = self.g_and_h(theta4, b) {
                 let e = self.e();
                 let y4 = (h[0] - e[0]).hypot(h[1] - e[1]);
-                if let Some((t, _, _)) = self.forward(y4) {
-                    if wrap_angle(t - theta4).abs() < 1e-9 {
-                        self.branch = b;
-                        return true;
-                    }
+                if let Some((t, _, _)) = self.forward(y4)
+                    && wrap_angle(t - theta4).abs() < 1e-9
+                {
+                    self.branch = b;
+                    return true;
                 }
             }
         }

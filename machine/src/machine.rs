@@ -501,11 +501,11 @@ impl Machine {
         self.stops_min = [wmin, bmax.min(bmin), smax.min(smin), kmax.min(kmin)];
         self.stops_max = [wmax, bmax.max(bmin), smax.max(smin), kmax.max(kmin)];
         self.ws = WorkspaceGeometry::new(&self.dh, &self.limits);
-        if self.ws.max_radius_m() <= self.limits.r_min_m {
+        if self.ws.max_radius_m() <= self.limits.r_min_m + self.dh.a4_m {
             return Err(MachineError::invalid(
                 "limits.r_min_m",
                 format!(
-                    "{} m leaves no workspace: the wrist reaches at most r = {:.3} m",
+                    "{} m leaves no workspace: the wrist reaches at most r = {:.3} m (must exceed r_min + a4)",
                     self.limits.r_min_m,
                     self.ws.max_radius_m()
                 ),

@@ -1,6 +1,8 @@
 //! The designed geometry reproduces the public facts of SPEC §1 and the thesis figures, and
 //! makes the coordinated test paths of SPEC §4 reachable (numbers in machine/docs/geometry.md).
 
+#![allow(clippy::needless_range_loop)]
+
 use std::f64::consts::{FRAC_PI_2, PI};
 
 use henre_machine::{ControlPoint, Machine, TaskPose};

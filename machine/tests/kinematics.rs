@@ -1,6 +1,8 @@
 //! Task ↔ joint ↔ cylinder maps over a dense grid of the workspace: round trips, Jacobians
 //! against central differences, J·J⁻¹ = I, power consistency, and the Fig. 3.1 convention.
 
+#![allow(clippy::needless_range_loop)]
+
 use std::f64::consts::PI;
 
 use henre_machine::{ControlPoint, Machine, TaskPose, wrap_angle};

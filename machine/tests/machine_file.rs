@@ -1,6 +1,8 @@
 //! Loading and validating machine files: the embedded default is valid, and every kind of bad
 //! file is rejected with an error that names the field and the reason.
 
+#![allow(clippy::needless_range_loop)]
+
 use henre_machine::{JD47_TOML, Machine, MachineError};
 
 /// The embedded file with one exact substring replaced (which must occur exactly once).
