@@ -4,7 +4,8 @@
 //!
 //! - `baseline/spring_damper`: one planar spring–damper force with a rotation (the least any
 //!   impedance environment costs per step) — the same-run baseline for the ratio.
-//! - `soil/free_air`: the tip above the ground (pass test, object tests, dump test).
+//! - `soil/free_air`: the tip above the ground (pass test, object tests, dump test), three planes.
+//! - `soil/free_air_no_objects`: the same without buried planes.
 //! - `soil/drag_in_soil`: a drag through the soil, cutting the profile, three buried planes.
 //! - `soil/object_contact`: the tip pressed on a buried plane while in the soil.
 
@@ -45,6 +46,12 @@ fn bench(c: &mut Criterion) {
 
     g.bench_function("soil/free_air", |b| {
         let mut soil = Soil::new(&config_with_objects()).unwrap();
+        let tip = TipKinematics::new([0.0, 2.0, 0.2, 1.6], [0.0, -0.2, 0.0, 0.0]);
+        b.iter(|| black_box(soil.step(black_box(&tip), dt)))
+    });
+
+    g.bench_function("soil/free_air_no_objects", |b| {
+        let mut soil = Soil::new(&SoilConfig::default()).unwrap();
         let tip = TipKinematics::new([0.0, 2.0, 0.2, 1.6], [0.0, -0.2, 0.0, 0.0]);
         b.iter(|| black_box(soil.step(black_box(&tip), dt)))
     });

@@ -131,6 +131,9 @@ impl BuriedPlane {
     }
 }
 
+/// Width of the band around an object in which a point's history is kept (m).
+const NEAR_BAND_M: f64 = 0.05;
+
 /// Latched contact of one point with one object.
 #[derive(Debug, Clone, Copy, Default)]
 pub(crate) struct Latch {
@@ -141,6 +144,16 @@ pub(crate) struct Latch {
 impl Latch {
     /// Contact force on a point at `p` moving with `v` (N, in r, z). Updates the latch.
     pub(crate) fn step(&mut self, plane: &BuriedPlane, p: [f64; 2], v: [f64; 2], k: f64, c: f64) -> Option<[f64; 2]> {
+        if self.face.is_none() {
+            // Far from an object it is not touching: nothing to do (history restarts in the
+            // band around it, which no point crosses in one step).
+            let d = [p[0] - plane.top_centre_m[0], p[1] - plane.top_centre_m[1]];
+            let reach = plane.half_length_m + plane.thickness_m + NEAR_BAND_M;
+            if d[0] * d[0] + d[1] * d[1] > reach * reach {
+                self.prev_local = None;
+                return None;
+            }
+        }
         let (a, b) = plane.local(p);
         let prev = self.prev_local.replace((a, b));
         if let Some(face) = self.face

@@ -131,7 +131,7 @@ impl Soil {
             let depth = (self.profile.pass_surface_at(r) - z).max(0.0);
             let heel_depth = self.profile.pass_surface_at(heel[0]) - heel[1];
             let engaged = if heel_depth >= 0.0 { 1.0 } else { depth / (depth - heel_depth) };
-            let face_len = d_heel[0].hypot(d_heel[1]);
+            let face_len = (d_heel[0] * d_heel[0] + d_heel[1] * d_heel[1]).sqrt();
             let area = self.cfg.bucket.width_m * face_len * engaged;
             let cut = CutState {
                 depth_m: depth,
@@ -186,7 +186,7 @@ impl Soil {
             if touching {
                 out.object_contact_mask |= 1 << k;
             }
-            let force = f_obj[0].hypot(f_obj[1]);
+            let force = if touching { (f_obj[0] * f_obj[0] + f_obj[1] * f_obj[1]).sqrt() } else { 0.0 };
             if let Some(ep) = self.stats[k].update(k, touching, force, self.time_s, o.episode_gap_s) {
                 self.log.push(ep);
             }
