@@ -203,6 +203,13 @@ impl Soil {
         }
 
         self.prev_rz = Some([r, z]);
+        // Finite but absurd input (a tip teleported 1e300 m into an object at 1e300 m/s) can
+        // overflow a product: never hand out a non-finite force.
+        if !(out.soil.as_array().iter().chain(out.object.as_array().iter()).all(|v| v.is_finite())) {
+            self.faults += 1;
+            out.soil = Wrench::ZERO;
+            out.object = Wrench::ZERO;
+        }
         self.last = out;
         out
     }
@@ -307,10 +314,5 @@ impl Soil {
     /// What the last step returned.
     pub fn last(&self) -> &SoilWrench {
         &self.last
-    }
-
-    /// Zero wrench helper for callers that skip the soil.
-    pub const fn zero_wrench() -> Wrench {
-        Wrench::ZERO
     }
 }

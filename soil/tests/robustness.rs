@@ -88,6 +88,21 @@ fn non_finite_tip_or_bad_step_gives_zero_force_and_a_fault() {
 }
 
 #[test]
+fn an_overflowing_contact_force_is_zeroed_and_counted() {
+    let mut cfg = SoilConfig::default();
+    cfg.objects.planes =
+        vec![henre_soil::BuriedPlaneConfig { r_m: 2.0, depth_m: 0.4, angle_rad: 0.0, length_m: 0.6, thickness_m: 0.1 }];
+    let mut soil = Soil::new(&cfg).unwrap();
+    let phi = phi_aligned(&cfg);
+    line(&mut soil, [2.0, -0.74], [0.0, -0.1], 0.0, phi, 0.3, DT);
+    assert!(soil.last().object_contact());
+    // Still latched, teleported absurdly deep at an absurd speed: k·δ + c·δ·δ̇ overflows.
+    let w = soil.step(&TipKinematics::new([0.0, 2.0, -1e300, phi], [0.0, 0.0, -1e300, 0.0]), DT);
+    assert!(w.total() == henre_soil::Wrench::ZERO && w.valid_input);
+    assert_eq!(soil.fault_count(), 1);
+}
+
+#[test]
 fn config_errors_name_the_field_and_range() {
     let mut cfg = SoilConfig::default();
     cfg.impedance.t_rn_s = 0.05; // below T_rt = 0.1
@@ -143,4 +158,31 @@ fn random_planes_are_seeded_and_in_range() {
     let mut cfg = SoilConfig::default();
     cfg.objects.planes = a;
     assert!(Soil::new(&cfg).is_ok());
+}
+
+fn wild() -> impl proptest::strategy::Strategy<Value = f64> {
+    use proptest::prelude::*;
+    prop_oneof![-5.0f64..5.0, -1e6f64..1e6, Just(1e300), Just(-1e300), Just(0.0), Just(f64::NAN), Just(f64::INFINITY)]
+}
+
+proptest::proptest! {
+    #![proptest_config(proptest::prelude::ProptestConfig::with_cases(64))]
+
+    /// Any input, however wild, gives a finite wrench (zero and a fault if not finite) and
+    /// keeps the volume balance.
+    #[test]
+    fn wild_inputs_never_panic_or_go_non_finite(
+        seq in proptest::collection::vec((proptest::array::uniform4(wild()), proptest::array::uniform4(wild()), 1e-5f64..2e-3), 1..200),
+    ) {
+        let mut cfg = SoilConfig::default();
+        cfg.objects.planes = random_planes(11, 3, &PlacementRegion::default());
+        let mut soil = Soil::new(&cfg).unwrap();
+        for (pose, rate, dt) in seq {
+            let tip = TipKinematics::new(pose, rate);
+            let w = soil.step(&tip, dt);
+            proptest::prop_assert!(w.total().as_array().iter().all(|x| x.is_finite()));
+            proptest::prop_assert_eq!(w.valid_input, tip.is_finite());
+            proptest::prop_assert!(soil.volume_balance_error_m3().abs() < 1e-9);
+        }
+    }
 }
