@@ -248,6 +248,20 @@ impl PlantConfig {
         Ok(e)
     }
 
+    /// Replaces the effect overrides so that [`PlantConfig::effects`] returns exactly `e`
+    /// (every effect written out with its switch and parameters).
+    pub fn set_effects(&mut self, e: &Effects) {
+        self.effects.clear();
+        for id in EffectId::ALL {
+            let mut table = BTreeMap::new();
+            table.insert("enabled".to_string(), EffectValue::Flag(e.is_on(id)));
+            for (i, ps) in id.spec().params.iter().enumerate() {
+                table.insert(ps.name.to_string(), EffectValue::Number(e.settings(id).params[i]));
+            }
+            self.effects.insert(id.name().to_string(), table);
+        }
+    }
+
     /// Checks every field; the error names the field and the allowed range.
     pub fn validate(&self) -> Result<(), ConfigError> {
         self.effects()?;
@@ -351,6 +365,17 @@ mod tests {
         assert!(err.contains("relief_curve[1]"), "{err}");
         let err = PlantConfig::from_toml("tank_pressure_pa = -1.0\n").unwrap_err().to_string();
         assert!(err.contains("tank_pressure_pa"), "{err}");
+    }
+
+    #[test]
+    fn set_effects_round_trips() {
+        let mut e = Effects::none();
+        e.apply_spec("friction=coulomb_n:700,backlash").unwrap();
+        let mut c = PlantConfig::default();
+        c.set_effects(&e);
+        assert_eq!(c.effects().unwrap(), e);
+        let text = toml::to_string(&c).unwrap();
+        assert_eq!(PlantConfig::from_toml(&text).unwrap().effects().unwrap(), e);
     }
 
     #[test]

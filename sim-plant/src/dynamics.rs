@@ -34,6 +34,9 @@ pub struct ArmParams {
     /// axis (kg·m²).
     pub inertia_kgm2: [f64; 4],
     pub gravity_m_s2: f64,
+    /// cos γ_i and sin γ_i (filled by [`ArmParams::new`]).
+    pub cos_gamma: [f64; 4],
+    pub sin_gamma: [f64; 4],
 }
 
 /// M, V and G at one state.
@@ -79,6 +82,26 @@ struct Geometry {
 }
 
 impl ArmParams {
+    pub fn new(
+        a_m: [f64; 4],
+        mass_kg: [f64; 4],
+        centroid_l_m: [f64; 4],
+        centroid_gamma_rad: [f64; 4],
+        inertia_kgm2: [f64; 4],
+        gravity_m_s2: f64,
+    ) -> Self {
+        Self {
+            a_m,
+            mass_kg,
+            centroid_l_m,
+            centroid_gamma_rad,
+            inertia_kgm2,
+            gravity_m_s2,
+            cos_gamma: centroid_gamma_rad.map(f64::cos),
+            sin_gamma: centroid_gamma_rad.map(f64::sin),
+        }
+    }
+
     fn geometry(&self, q: &[f64; 4]) -> Geometry {
         let psi = [q[1], q[1] + q[2], q[1] + q[2] + q[3]];
         let mut g = Geometry {
@@ -175,6 +198,30 @@ impl ArmParams {
         DynamicsTerms { m11, m_arm, v: [v1, vq[0], vq[1], vq[2]], g: [0.0, gq[0], gq[1], gq[2]] }
     }
 
+    /// Gravity G(Θ) alone (Eq. B.43–B.46), cheaper than [`ArmParams::terms`].
+    #[inline]
+    pub fn gravity(&self, q: &[f64; 4]) -> [f64; 4] {
+        let g = self.gravity_m_s2;
+        let m = &self.mass_kg;
+        let l = &self.centroid_l_m;
+        let t23 = q[1] + q[2];
+        let t24 = t23 + q[3];
+        let (s2, c2) = q[1].sin_cos();
+        let (s23, c23) = t23.sin_cos();
+        let (s24, c24) = t24.sin_cos();
+        let (cg, sg) = (&self.cos_gamma, &self.sin_gamma);
+        // cos(ψ + γ) = cos ψ cos γ − sin ψ sin γ
+        let c2g2 = c2 * cg[1] - s2 * sg[1];
+        let c2g3 = c23 * cg[2] - s23 * sg[2];
+        let c2g4 = c24 * cg[3] - s24 * sg[3];
+        let ac2 = self.a_m[1] * c2;
+        let ac3 = self.a_m[2] * c23;
+        let g4 = m[3] * g * l[3] * c2g4;
+        let g3 = m[2] * g * l[2] * c2g3 + m[3] * g * (ac3 + l[3] * c2g4);
+        let g2 = m[1] * g * l[1] * c2g2 + m[2] * g * (ac2 + l[2] * c2g3) + m[3] * g * (ac2 + ac3 + l[3] * c2g4);
+        [0.0, g2, g3, g4]
+    }
+
     /// Kinetic energy ½ Θ̇ᵀ M Θ̇ (J).
     pub fn kinetic_energy(&self, q: &[f64; 4], qd: &[f64; 4]) -> f64 {
         let t = self.terms(q, &[0.0; 4]);
@@ -236,14 +283,14 @@ pub(crate) mod tests {
 
     /// Values of the jd47 machine file (deploy/machines/jd47.toml).
     pub(crate) fn arm() -> ArmParams {
-        ArmParams {
-            a_m: [0.2159, 1.2192, 0.98298, 0.4699],
-            mass_kg: [60.0, 75.0, 45.0, 28.0],
-            centroid_l_m: [0.0, 0.3506, 0.3993, 0.2251],
-            centroid_gamma_rad: [0.0, 8.58f64.to_radians(), 10.04f64.to_radians(), 23.27f64.to_radians()],
-            inertia_kgm2: [3.0, 10.0, 4.0, 0.8],
-            gravity_m_s2: 9.80665,
-        }
+        ArmParams::new(
+            [0.2159, 1.2192, 0.98298, 0.4699],
+            [60.0, 75.0, 45.0, 28.0],
+            [0.0, 0.3506, 0.3993, 0.2251],
+            [0.0, 8.58f64.to_radians(), 10.04f64.to_radians(), 23.27f64.to_radians()],
+            [3.0, 10.0, 4.0, 0.8],
+            9.80665,
+        )
     }
 
     fn poses() -> Vec<[f64; 4]> {
@@ -284,8 +331,10 @@ pub(crate) mod tests {
         for q in poses() {
             let t = p.terms(&q, &[0.0; 4]);
             let b = gravity_b43(&p, &q);
+            let fast = p.gravity(&q);
             for i in 0..4 {
                 assert!((t.g[i] - b[i]).abs() < 1e-9 * (1.0 + b[i].abs()), "G{i} at {q:?}: {} vs {}", t.g[i], b[i]);
+                assert!((fast[i] - b[i]).abs() < 1e-9 * (1.0 + b[i].abs()));
                 let h = 1e-6;
                 let (mut qp, mut qm) = (q, q);
                 qp[i] += h;

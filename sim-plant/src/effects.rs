@@ -154,7 +154,7 @@ pub static REGISTRY: [EffectSpec; N_EFFECTS] = [
                       residual transport delay",
         params: &[
             p("pwm_hz", "Hz", 40.0, 5.0, 1000.0, true, "PWM frequency of the solenoid bridge"),
-            p("delay_s", "s", 0.004, 0.0, 0.05, true, "transport delay after the sample-and-hold"),
+            p("delay_s", "s", 0.002, 0.0, 0.05, true, "transport delay after the sample-and-hold"),
         ],
     },
     EffectSpec {
@@ -174,7 +174,7 @@ pub static REGISTRY: [EffectSpec; N_EFFECTS] = [
                 true,
                 "pressure drop across the reducing valve (P_p = P_s − drop, at most the set point)",
             ),
-            p("exponent", "1", 1.5, 0.25, 4.0, true, "spool bandwidth ∝ (P_p / set point)^exponent"),
+            p("exponent", "1", 1.3, 0.25, 4.0, true, "spool bandwidth ∝ (P_p / set point)^exponent"),
             p("min_speed", "1", 0.05, 0.01, 1.0, false, "lowest relative spool bandwidth (return spring)"),
             p("tau_s", "s", 0.01, 0.001, 0.2, false, "time constant of the pilot line"),
         ],
@@ -208,7 +208,7 @@ pub static REGISTRY: [EffectSpec; N_EFFECTS] = [
             p(
                 "min_opening",
                 "1",
-                0.035,
+                0.015,
                 0.0,
                 0.5,
                 true,
@@ -337,11 +337,19 @@ pub static REGISTRY: [EffectSpec; N_EFFECTS] = [
                 true,
                 "bypass flow below which regulation is lost",
             ),
-            p("rise_pa_s_m3", "Pa·s/m³", 1.2e9, 0.0, 1.0e10, true, "pressure rise per bypass flow above the knee"),
+            p(
+                "rise_per_m3s",
+                "s/m³",
+                180.0,
+                0.0,
+                3000.0,
+                true,
+                "relative pressure rise per bypass flow above the knee (P = P_set (1 + rise (Q − Q_knee)))",
+            ),
             p(
                 "exponent",
                 "1",
-                3.0,
+                1.5,
                 1.0,
                 10.0,
                 false,

@@ -50,7 +50,8 @@ pub fn series_coefficient(k_meter: f64, k_comp: f64, opening: f64) -> f64 {
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct BypassDependence {
     pub knee_m3s: f64,
-    pub rise_pa_s_m3: f64,
+    /// Relative rise per bypass flow above the knee (s/m³).
+    pub rise_per_m3s: f64,
     pub exponent: f64,
 }
 
@@ -60,7 +61,7 @@ impl BypassDependence {
     pub fn pressure(&self, setting_pa: f64, bypass_m3s: f64) -> f64 {
         let q = bypass_m3s.max(0.0);
         if q >= self.knee_m3s {
-            setting_pa + self.rise_pa_s_m3 * (q - self.knee_m3s)
+            setting_pa * (1.0 + self.rise_per_m3s * (q - self.knee_m3s))
         } else {
             let u = 1.0 - q / self.knee_m3s;
             setting_pa * (1.0 - u.powf(self.exponent))
@@ -138,7 +139,7 @@ mod tests {
 
     #[test]
     fn bypass_dependence_knee() {
-        let b = BypassDependence { knee_m3s: 10.0 / 60_000.0, rise_pa_s_m3: 1.2e9, exponent: 3.0 };
+        let b = BypassDependence { knee_m3s: 10.0 / 60_000.0, rise_per_m3s: 180.0, exponent: 3.0 };
         let set = 8e6;
         assert_eq!(b.pressure(set, b.knee_m3s), set);
         assert!(b.pressure(set, 2.0 * b.knee_m3s) > set && b.pressure(set, 2.0 * b.knee_m3s) < 1.05 * set);

@@ -24,6 +24,8 @@ pub mod effects;
 pub mod environment;
 pub mod hydraulics;
 pub mod plant;
+pub mod runner;
+pub mod scenario;
 pub mod spool;
 
 pub use config::{ConfigError, Fidelity, PlantConfig, Regulator};

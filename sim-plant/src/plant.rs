@@ -308,6 +308,31 @@ pub struct Plant {
     faults: FaultCounters,
     internals: Internals,
     last_bucket: (f64, f64),
+    /// Port geometry of the pose in `ports_key` (joints, drive angle).
+    ports_cache: Ports,
+    ports_key: [f64; 5],
+    /// Per-joint memo of the linkage maps (a joint that did not move costs nothing).
+    memo: LinkageMemo,
+}
+
+/// Last argument and result of each linkage map.
+#[derive(Default)]
+struct LinkageMemo {
+    swing: std::cell::Cell<[f64; 5]>,
+    boom: std::cell::Cell<[f64; 3]>,
+    stick: std::cell::Cell<[f64; 3]>,
+    bucket: std::cell::Cell<[f64; 3]>,
+}
+
+impl LinkageMemo {
+    fn new() -> Self {
+        Self {
+            swing: std::cell::Cell::new([f64::NAN; 5]),
+            boom: std::cell::Cell::new([f64::NAN; 3]),
+            stick: std::cell::Cell::new([f64::NAN; 3]),
+            bucket: std::cell::Cell::new([f64::NAN; 3]),
+        }
+    }
 }
 
 const CAP_MIN_PA: f64 = 0.0;
@@ -355,6 +380,9 @@ impl Plant {
             faults: FaultCounters::default(),
             internals: Internals::default(),
             last_bucket: (0.0, 0.0),
+            ports_cache: Ports::default(),
+            ports_key: [f64::NAN; 5],
+            memo: LinkageMemo::new(),
         };
         let joints = match config.initial.actuators {
             Some(a) => machine.joints_from_actuators(&a)?,
@@ -391,14 +419,14 @@ impl Plant {
 
     fn arm_params(m: &Machine, p: &Params) -> ArmParams {
         let s = p.inertia_scale;
-        ArmParams {
-            a_m: [m.dh.a1_m, m.dh.a2_m, m.dh.a3_m, m.dh.a4_m],
-            mass_kg: std::array::from_fn(|i| m.links[i].mass_kg),
-            centroid_l_m: std::array::from_fn(|i| m.links[i].centroid_l_m),
-            centroid_gamma_rad: std::array::from_fn(|i| m.links[i].centroid_gamma_rad),
-            inertia_kgm2: std::array::from_fn(|i| s * m.links[i].inertia_kgm2),
-            gravity_m_s2: henre_machine::GRAVITY_M_S2,
-        }
+        ArmParams::new(
+            [m.dh.a1_m, m.dh.a2_m, m.dh.a3_m, m.dh.a4_m],
+            std::array::from_fn(|i| m.links[i].mass_kg),
+            std::array::from_fn(|i| m.links[i].centroid_l_m),
+            std::array::from_fn(|i| m.links[i].centroid_gamma_rad),
+            std::array::from_fn(|i| s * m.links[i].inertia_kgm2),
+            henre_machine::GRAVITY_M_S2,
+        )
     }
 
     fn params(c: &PlantConfig, m: &Machine, e: &Effects) -> Result<Params, PlantError> {
@@ -533,7 +561,7 @@ impl Plant {
                 (
                     BypassDependence {
                         knee_m3s: g(EffectId::ReliefBypassDependence, "knee_m3s"),
-                        rise_pa_s_m3: g(EffectId::ReliefBypassDependence, "rise_pa_s_m3"),
+                        rise_per_m3s: g(EffectId::ReliefBypassDependence, "rise_per_m3s"),
                         exponent: g(EffectId::ReliefBypassDependence, "exponent"),
                     },
                     g(EffectId::ReliefBypassDependence, "tau_s"),
@@ -613,6 +641,7 @@ impl Plant {
         self.arm = Self::arm_params(&self.machine, &p);
         self.p = p;
         self.effects = *effects;
+        self.ports_key = [f64::NAN; 5];
         Ok(())
     }
 
@@ -806,9 +835,14 @@ impl Plant {
         let p = &self.p;
         let v0 = p.compliance.map_or(0.0, |c| c.v_line);
         let mut o = Ports::default();
-        let sw = self.machine.swing_cylinders(theta_d);
-        let [ya, yb] = sw.length_m;
-        let [da, db] = sw.dlength_dtheta;
+        let m = &self.memo;
+        let mut sw = m.swing.get();
+        if sw[0] != theta_d {
+            let c = self.machine.swing_cylinders(theta_d);
+            sw = [theta_d, c.length_m[0], c.length_m[1], c.dlength_dtheta[0], c.dlength_dtheta[1]];
+            m.swing.set(sw);
+        }
+        let [_, ya, yb, da, db] = sw;
         let (ac, ar) = (p.cap_area[0], p.rod_area[0]);
         let (bc, br) = (p.cap_area[1], p.rod_area[1]);
         o.dvc[0] = ac * da - br * db;
@@ -817,9 +851,20 @@ impl Plant {
         o.vol_r[0] = v0 + ar * (p.y_max[0] - ya).max(0.0) + bc * (yb - p.y_min[1]).max(0.0);
         o.dy[0] = [da, db];
         o.sensor[0] = q[0];
-        let (y2, d2) = self.machine.boom_linkage().length_from_angle(q[1]);
-        let (y3, d3) = self.machine.stick_linkage().length_from_angle(q[2]);
-        let (y4, d4) = self.machine.bucket_linkage().length_from_angle(q[3]).unwrap_or(self.last_bucket);
+        let memo = |cell: &std::cell::Cell<[f64; 3]>, th: f64, f: &dyn Fn(f64) -> (f64, f64)| -> (f64, f64) {
+            let v = cell.get();
+            if v[0] == th {
+                (v[1], v[2])
+            } else {
+                let (y, d) = f(th);
+                cell.set([th, y, d]);
+                (y, d)
+            }
+        };
+        let (y2, d2) = memo(&m.boom, q[1], &|t| self.machine.boom_linkage().length_from_angle(t));
+        let (y3, d3) = memo(&m.stick, q[2], &|t| self.machine.stick_linkage().length_from_angle(t));
+        let (y4, d4) =
+            memo(&m.bucket, q[3], &|t| self.machine.bucket_linkage().length_from_angle(t).unwrap_or(self.last_bucket));
         for (j, (y, d)) in [(y2, d2), (y3, d3), (y4, d4)].into_iter().enumerate() {
             let k = j + 2; // cylinder index
             let i = j + 1; // section index
@@ -831,6 +876,18 @@ impl Plant {
             o.sensor[i] = y;
         }
         o
+    }
+
+    /// [`Plant::ports`] of the current pose, computed once per pose.
+    #[inline]
+    fn current_ports(&mut self) -> Ports {
+        let q = self.state.joints;
+        let key = [q[0], q[1], q[2], q[3], self.state.swing_drive[0]];
+        if key != self.ports_key {
+            self.ports_cache = self.ports(&q, key[4]);
+            self.ports_key = key;
+        }
+        self.ports_cache
     }
 
     /// Friction torque on joint section `j` at drive rate `w` and its slope.
@@ -983,16 +1040,16 @@ impl Plant {
         let dt = TICK_S;
         let q = self.state.joints;
         let qd = self.state.joint_rates;
-        let theta_d = self.state.swing_drive[0];
-        let ports = self.ports(&q, theta_d);
+        let ports = self.current_ports();
         let tau_env = self.tip_and_torques(env, &q, &qd, dt);
         // load torque the actuators must supply: τ = G + [M Θ̈ + V] − τ_env (+ friction below)
-        let terms = self.arm.terms(&q, &qd);
         let mut tau = [0.0; 4];
+        let g = self.arm.gravity(&q);
         for j in 0..4 {
-            tau[j] = terms.g[j] - tau_env[j];
+            tau[j] = g[j] - tau_env[j];
         }
         if self.p.rigid_body {
+            let terms = self.arm.terms(&q, &qd);
             let acc: [f64; 4] = std::array::from_fn(|j| (qd[j] - self.state.previous_rates[j]) / dt);
             tau[0] += terms.m11 * acc[0] + terms.v[0];
             for r in 0..3 {
@@ -1441,8 +1498,8 @@ impl Plant {
     // ------------------------------------------------------------------ outputs
 
     fn outputs(&mut self, env: &mut dyn Environment) -> (SensorFrame, PlantTruth) {
+        let ports = self.current_ports();
         let st = &self.state;
-        let ports = self.ports(&st.joints, st.swing_drive[0]);
         let mut s = SensorFrame {
             position: ports.sensor,
             cap_pressure_pa: st.cap_pressure_pa,
@@ -1498,6 +1555,15 @@ impl Plant {
         };
         env.fill_truth(&mut t);
         (s, t)
+    }
+
+    /// Kinetic energy of the arm (and the swing drive behind the backlash) (J).
+    pub fn kinetic_energy(&self) -> f64 {
+        let mut e = self.arm.kinetic_energy(&self.state.joints, &self.state.joint_rates);
+        if let Some(b) = self.p.backlash {
+            e += 0.5 * b.inertia * self.state.swing_drive[1].powi(2);
+        }
+        e
     }
 
     /// Total mechanical energy KE + PE of the arm (J) (for conservation tests).
