@@ -1,0 +1,219 @@
+//! [`PlannerConfig`]: every tunable of the planner core, TOML via serde with
+//! `deny_unknown_fields`, then [`PlannerConfig::validate`] naming the field and the allowed range.
+//!
+//! Defaults: the weighted gradient constrained IK of §3.2.4 (Eq. 3.47, W_r = W_z = 1 m⁻²,
+//! W_φ = 0.01 rad⁻², 8 iterations per cycle, warm-started from the better of the closed form and
+//! the previous cycle), cylinder position mode (Eq. 4.49 in the supervisor), a synchronisation
+//! speed of 5 cm/s (the catch-up of the commanded pose after engagement), and a virtual-coupling
+//! stiffness k_h (Eq. 7.2) of 80 kN/m — with the thesis's velocity scale 25 and force scale
+//! 10 000 that is 80e3 · 25 / 10 000 = 200 N/m at the handle, a PHANToM Omni's comfortable
+//! stiffness. The numbers the thesis does not give are estimates, documented per field.
+
+use henre_machine::GradientIkConfig;
+use serde::{Deserialize, Serialize};
+
+/// Which constrained inverse kinematics runs in the loop (§3.2.4).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum IkMethod {
+    /// Closed form (graphical, Fig. 3.4–3.5): nearest point of the workspace, position before φ.
+    ClosedForm,
+    /// Weighted optimisation (Eq. 3.47–3.65) at a fixed iteration budget, warm-started.
+    #[default]
+    Gradient,
+}
+
+/// How the cylinder command is to be followed by the supervisor.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum CylinderLaw {
+    /// `CylinderMode::Position`: v_dc = v_d + K_p (y_d − y) (Eq. 4.49).
+    #[default]
+    Position,
+    /// `CylinderMode::Rate`: v_dc = v_d (K_p = 0); the operator closes the position loop.
+    Rate,
+}
+
+/// Weights and budget of the gradient IK (Eq. 3.47).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct GradientConfig {
+    /// W_r (1/m²). Range (0, 1e6].
+    pub w_r: f64,
+    /// W_z (1/m²). Range (0, 1e6].
+    pub w_z: f64,
+    /// W_φ (1/rad²). Range (0, 1e6].
+    pub w_phi: f64,
+    /// Descent iterations per cycle. Range [1, 100].
+    pub iterations: u32,
+    /// Warm start from the better of the closed form and the previous cycle (the thesis's
+    /// scheme); false: from the previous cycle only.
+    pub warm_start_closed_form: bool,
+}
+
+impl Default for GradientConfig {
+    fn default() -> Self {
+        let d = GradientIkConfig::default();
+        Self {
+            w_r: d.w_r,
+            w_z: d.w_z,
+            w_phi: d.w_phi,
+            iterations: d.iterations,
+            warm_start_closed_form: d.warm_start_closed_form,
+        }
+    }
+}
+
+impl GradientConfig {
+    pub fn to_machine(&self) -> GradientIkConfig {
+        GradientIkConfig {
+            w_r: self.w_r,
+            w_z: self.w_z,
+            w_phi: self.w_phi,
+            iterations: self.iterations,
+            warm_start_closed_form: self.warm_start_closed_form,
+        }
+    }
+}
+
+/// Every tunable of the planner core.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct PlannerConfig {
+    /// Control period (s). Default 1 ms. Range [1e-4, 0.01].
+    pub period_s: f64,
+    pub ik: IkMethod,
+    pub gradient: GradientConfig,
+    pub cylinder_law: CylinderLaw,
+    /// Largest catch-up speed of the commanded pose towards the handle after engagement
+    /// `[θ (rad/s), r (m/s), z (m/s), φ (rad/s)]` (bumpless synchronisation). Estimate: 0.1 rad/s,
+    /// 5 cm/s, 5 cm/s, 0.2 rad/s — slow enough that the position law never sees a step.
+    /// Ranges (0, 10].
+    pub sync_speed: [f64; 4],
+    /// Virtual-coupling stiffness k_h of Eq. 7.2 `[tangential (N/m), r (N/m), z (N/m), φ (N·m/rad)]`.
+    /// Ranges [0, 1e7].
+    pub coupling_stiffness: [f64; 4],
+    /// Largest |v_h| accepted `[θ (rad/s), r, z (m/s), φ (rad/s)]`: a faster command is invalid
+    /// (Hold + fault). Ranges (0, 100].
+    pub max_task_speed: [f64; 4],
+    /// |v_d| per actuator is saturated here `[swing (rad/s), boom, stick, bucket (m/s)]`; keep it
+    /// ≤ the supervisor's `max_speed` (which rejects faster commands). Ranges (0, 10].
+    pub max_actuator_speed: [f64; 4],
+}
+
+impl Default for PlannerConfig {
+    fn default() -> Self {
+        Self {
+            period_s: 1e-3,
+            ik: IkMethod::Gradient,
+            gradient: GradientConfig::default(),
+            cylinder_law: CylinderLaw::Position,
+            sync_speed: [0.1, 0.05, 0.05, 0.2],
+            coupling_stiffness: [80e3, 80e3, 80e3, 2e3],
+            max_task_speed: [2.0, 2.0, 2.0, 4.0],
+            max_actuator_speed: [2.0, 1.0, 1.0, 1.0],
+        }
+    }
+}
+
+/// A configuration value outside its allowed range, or an unreadable file.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum PlannerConfigError {
+    #[error("planner config: `{field}` = {value} is outside {range}")]
+    OutOfRange { field: &'static str, value: f64, range: &'static str },
+    #[error("planner config TOML: {0}")]
+    Toml(String),
+}
+
+fn check(field: &'static str, value: f64, ok: bool, range: &'static str) -> Result<(), PlannerConfigError> {
+    if value.is_finite() && ok { Ok(()) } else { Err(PlannerConfigError::OutOfRange { field, value, range }) }
+}
+
+fn check4(
+    names: [&'static str; 4],
+    values: [f64; 4],
+    ok: impl Fn(f64) -> bool,
+    range: &'static str,
+) -> Result<(), PlannerConfigError> {
+    for (n, v) in names.into_iter().zip(values) {
+        check(n, v, ok(v), range)?;
+    }
+    Ok(())
+}
+
+impl PlannerConfig {
+    /// Parse and validate.
+    pub fn from_toml_str(s: &str) -> Result<Self, PlannerConfigError> {
+        let c: Self = toml::from_str(s).map_err(|e| PlannerConfigError::Toml(e.to_string()))?;
+        c.validate()?;
+        Ok(c)
+    }
+
+    pub fn to_toml_string(&self) -> Result<String, PlannerConfigError> {
+        toml::to_string(self).map_err(|e| PlannerConfigError::Toml(e.to_string()))
+    }
+
+    /// Every field against its range; the first violation is returned with its name.
+    pub fn validate(&self) -> Result<(), PlannerConfigError> {
+        check("period_s", self.period_s, (1e-4..=0.01).contains(&self.period_s), "[1e-4, 0.01] s")?;
+        let g = &self.gradient;
+        let w = |v: f64| v > 0.0 && v <= 1e6;
+        check("gradient.w_r", g.w_r, w(g.w_r), "(0, 1e6]")?;
+        check("gradient.w_z", g.w_z, w(g.w_z), "(0, 1e6]")?;
+        check("gradient.w_phi", g.w_phi, w(g.w_phi), "(0, 1e6]")?;
+        let it = f64::from(g.iterations);
+        check("gradient.iterations", it, (1.0..=100.0).contains(&it), "[1, 100]")?;
+        check4(
+            ["sync_speed[0]", "sync_speed[1]", "sync_speed[2]", "sync_speed[3]"],
+            self.sync_speed,
+            |v| v > 0.0 && v <= 10.0,
+            "(0, 10]",
+        )?;
+        check4(
+            ["coupling_stiffness[0]", "coupling_stiffness[1]", "coupling_stiffness[2]", "coupling_stiffness[3]"],
+            self.coupling_stiffness,
+            |v| (0.0..=1e7).contains(&v),
+            "[0, 1e7]",
+        )?;
+        check4(
+            ["max_task_speed[0]", "max_task_speed[1]", "max_task_speed[2]", "max_task_speed[3]"],
+            self.max_task_speed,
+            |v| v > 0.0 && v <= 100.0,
+            "(0, 100]",
+        )?;
+        check4(
+            ["max_actuator_speed[0]", "max_actuator_speed[1]", "max_actuator_speed[2]", "max_actuator_speed[3]"],
+            self.max_actuator_speed,
+            |v| v > 0.0 && v <= 10.0,
+            "(0, 10]",
+        )?;
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn defaults_are_valid_and_round_trip() {
+        let c = PlannerConfig::default();
+        c.validate().unwrap();
+        let s = c.to_toml_string().unwrap();
+        assert_eq!(PlannerConfig::from_toml_str(&s).unwrap(), c);
+        let p = PlannerConfig::from_toml_str("ik = \"closed-form\"\n[gradient]\niterations = 3\n").unwrap();
+        assert_eq!((p.ik, p.gradient.iterations, p.gradient.w_r), (IkMethod::ClosedForm, 3, 1.0));
+    }
+
+    #[test]
+    fn unknown_fields_and_bad_values_are_named() {
+        let e = PlannerConfig::from_toml_str("sync_sped = [1.0, 1.0, 1.0, 1.0]\n").unwrap_err();
+        assert!(e.to_string().contains("sync_sped"), "{e}");
+        let e = PlannerConfig::from_toml_str("[gradient]\niterations = 0\n").unwrap_err();
+        assert!(e.to_string().contains("gradient.iterations"), "{e}");
+        let c = PlannerConfig { sync_speed: [0.1, f64::NAN, 0.1, 0.1], ..Default::default() };
+        assert!(c.validate().unwrap_err().to_string().contains("sync_speed[1]"));
+        let c = PlannerConfig { coupling_stiffness: [1.0, 1.0, -1.0, 1.0], ..Default::default() };
+        assert!(c.validate().unwrap_err().to_string().contains("coupling_stiffness[2]"));
+    }
+}

@@ -1,0 +1,70 @@
+//! Zero heap allocations per `Planner::step` after construction (counting allocator on this
+//! test's thread), over synchronisation, tracking, the workspace edge, rate mode and faults.
+
+mod common;
+
+use std::alloc::{GlobalAlloc, Layout, System};
+use std::cell::Cell;
+
+use common::{PHI, command, frame_at};
+use henre_machine::Machine;
+use henre_planner::{IkMethod, Planner, PlannerConfig};
+use henre_shared_types::MotionMode;
+
+struct Counting;
+
+thread_local! {
+    static ARMED: Cell<bool> = const { Cell::new(false) };
+    static COUNT: Cell<u64> = const { Cell::new(0) };
+}
+
+unsafe impl GlobalAlloc for Counting {
+    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
+        if ARMED.with(|a| a.get()) {
+            COUNT.with(|c| c.set(c.get() + 1));
+        }
+        unsafe { System.alloc(layout) }
+    }
+    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
+        unsafe { System.dealloc(ptr, layout) }
+    }
+    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
+        if ARMED.with(|a| a.get()) {
+            COUNT.with(|c| c.set(c.get() + 1));
+        }
+        unsafe { System.realloc(ptr, layout, new_size) }
+    }
+}
+
+#[global_allocator]
+static GLOBAL: Counting = Counting;
+
+#[test]
+fn step_allocates_nothing() {
+    let m = Machine::jd47();
+    for ik in [IkMethod::Gradient, IkMethod::ClosedForm] {
+        let mut p = Planner::new(&PlannerConfig { ik, ..PlannerConfig::default() }, &m).unwrap();
+        let f = frame_at(&m, 1.9, 0.4, PHI, 1);
+        let mut bad = f;
+        bad.position[1] = f64::NAN;
+        let mut out = 0.0;
+        ARMED.with(|a| a.set(true));
+        for k in 0..3000u64 {
+            let r = 1.9 + 1e-3 * k as f64 * 0.4; // runs out of the workspace at the end
+            let mut h = command([0.0, r, 0.4, PHI], [0.0, 0.4, 0.0, 0.0], k > 10, k + 1);
+            if k % 500 == 7 {
+                h.mode = MotionMode::Rate as u32;
+            }
+            if k % 700 == 9 {
+                h.task_velocity[2] = f64::NAN;
+            }
+            let frame = if k % 900 == 11 { &bad } else { &f };
+            let (c, fb) = p.step(frame, &h);
+            out += c.position[1] + fb.coupling_force[1];
+        }
+        ARMED.with(|a| a.set(false));
+        assert!(out.is_finite());
+        assert_eq!(COUNT.with(|c| c.get()), 0, "{ik:?}: allocations in Planner::step");
+        assert!(p.faults().total() > 0, "fault paths were exercised");
+    }
+}
