@@ -98,44 +98,44 @@ fn search(name: &str) -> Result<PathBuf, String> {
     Err(dirs.iter().map(|d| d.display().to_string()).collect::<Vec<_>>().join(", "))
 }
 
-/// Find the executables `names`; when some are missing and we run under cargo (`CARGO` set),
-/// build their packages first (one `cargo build --bins` for all of them).
+/// Find the executables `names`. Under cargo (`CARGO` set, e.g. `cargo run` or `cargo test`) their
+/// packages are built first — once per process, a no-op when fresh — so a test or `henre up` never
+/// runs a stale service binary; elsewhere they are looked up next to the current executable and
+/// in the target directory.
 pub fn find_executables(names: &[&str]) -> Result<Vec<PathBuf>, LaunchError> {
-    let missing: Vec<&str> = names.iter().copied().filter(|n| search(n).is_err()).collect();
-    if !missing.is_empty()
-        && let Some(cargo) = std::env::var_os("CARGO")
-    {
-        let mut cmd = Command::new(&cargo);
-        cmd.arg("build").arg("--bins");
-        if current_profile() == "release" {
-            cmd.arg("--release");
-        }
-        let mut pkgs: Vec<&str> = missing.iter().map(|n| package_of(n)).collect();
+    static BUILT: std::sync::Mutex<Vec<String>> = std::sync::Mutex::new(Vec::new());
+    if let Some(cargo) = std::env::var_os("CARGO") {
+        let mut built = BUILT.lock().unwrap_or_else(|e| e.into_inner());
+        let mut pkgs: Vec<&str> =
+            names.iter().map(|n| package_of(n)).filter(|p| !built.iter().any(|b| b == p)).collect();
+        pkgs.sort_unstable();
         pkgs.dedup();
-        for p in &pkgs {
-            cmd.arg("-p").arg(p);
-        }
-        tracing::info!(packages = ?pkgs, "building missing executables");
-        let out = cmd.stdin(Stdio::null()).output().map_err(|e| LaunchError::Build {
-            cargo: cargo.to_string_lossy().into(),
-            name: missing.join(", "),
-            message: e.to_string(),
-        })?;
-        if !out.status.success() {
-            let tail: String = String::from_utf8_lossy(&out.stderr)
-                .lines()
-                .rev()
-                .take(15)
-                .collect::<Vec<_>>()
-                .into_iter()
-                .rev()
-                .collect::<Vec<_>>()
-                .join("\n");
-            return Err(LaunchError::Build {
+        if !pkgs.is_empty() {
+            let mut cmd = Command::new(&cargo);
+            cmd.arg("build").arg("--bins").arg("--quiet");
+            if current_profile() == "release" {
+                cmd.arg("--release");
+            }
+            for p in &pkgs {
+                cmd.arg("-p").arg(p);
+            }
+            tracing::debug!(packages = ?pkgs, "building service executables");
+            let out = cmd.stdin(Stdio::null()).output().map_err(|e| LaunchError::Build {
                 cargo: cargo.to_string_lossy().into(),
-                name: missing.join(", "),
-                message: tail,
-            });
+                name: pkgs.join(", "),
+                message: e.to_string(),
+            })?;
+            if !out.status.success() {
+                let err = String::from_utf8_lossy(&out.stderr);
+                let tail: Vec<&str> = err.lines().rev().take(15).collect();
+                let tail: Vec<&str> = tail.into_iter().rev().collect();
+                return Err(LaunchError::Build {
+                    cargo: cargo.to_string_lossy().into(),
+                    name: pkgs.join(", "),
+                    message: tail.join("\n"),
+                });
+            }
+            built.extend(pkgs.iter().map(|p| p.to_string()));
         }
     }
     names.iter().map(|n| search(n).map_err(|looked| LaunchError::NotFound { name: n.to_string(), looked })).collect()

@@ -96,9 +96,9 @@ impl Default for PortLimits {
 }
 
 /// Subscriber buffer of a control input (newest few samples).
-pub const INPUT_BUFFER: usize = 4;
+pub const INPUT_BUFFER: usize = 16;
 /// Samples an [`Input`] remembers.
-pub const RING: usize = 4;
+pub const RING: usize = 16;
 
 /// The iceoryx2 node of a process and the config (prefix, limits) it was created with.
 pub struct Ipc {
@@ -182,7 +182,7 @@ impl Ipc {
     /// A control input on `topic` with the given lockstep lag (see [`Input`]).
     pub fn input<T: Sample>(&self, topic: &'static str, lag: u64) -> Result<Input<T>, IpcError> {
         let sub = self.subscriber::<T>(topic, INPUT_BUFFER)?;
-        Ok(Input { topic, sub, ring: Ring::new(), lag, trigger: false, awaited: false, received: 0 })
+        Ok(Input { topic, sub, ring: Ring::new(), lag, trigger: false, awaited: false, received: 0, next_new: 0 })
     }
 
     /// A per-source input for a topic with many publishers (heartbeats).
@@ -269,11 +269,13 @@ pub struct Ring<T: Copy + Default> {
     items: [T; RING],
     len: usize,
     head: usize,
+    /// Samples pushed since start (the push index of the newest is `pushes − 1`).
+    pushes: u64,
 }
 
 impl<T: Sample> Ring<T> {
     fn new() -> Self {
-        Self { items: [T::default(); RING], len: 0, head: 0 }
+        Self { items: [T::default(); RING], len: 0, head: 0, pushes: 0 }
     }
 
     #[inline]
@@ -281,6 +283,26 @@ impl<T: Sample> Ring<T> {
         self.head = (self.head + 1) % RING;
         self.items[self.head] = v;
         self.len = (self.len + 1).min(RING);
+        self.pushes += 1;
+    }
+
+    /// Visit, oldest first, the remembered samples with push index ≥ `from` and tick ≤ `cap`;
+    /// returns the push index to continue from (the first sample not visited because of `cap`,
+    /// or the next push).
+    #[inline]
+    fn visit_from(&self, from: u64, cap: u64, mut f: impl FnMut(&T)) -> u64 {
+        let oldest = self.pushes - self.len as u64;
+        let mut idx = from.max(oldest);
+        while idx < self.pushes {
+            let back = (self.pushes - 1 - idx) as usize;
+            let item = &self.items[(self.head + RING - back) % RING];
+            if item.header().tick > cap {
+                return idx;
+            }
+            f(item);
+            idx += 1;
+        }
+        idx
     }
 
     /// Newest sample with `tick <= cap`.
@@ -339,6 +361,8 @@ pub struct Input<T: Sample> {
     trigger: bool,
     awaited: bool,
     received: u64,
+    /// Push index of the first sample not yet handed out by [`Input::for_each_new`].
+    next_new: u64,
 }
 
 impl<T: Sample> Input<T> {
@@ -393,6 +417,20 @@ impl<T: Sample> Input<T> {
     #[inline]
     pub fn newest(&self) -> Option<&T> {
         self.ring.newest()
+    }
+
+    /// Hand every sample not handed out before, oldest first, to `f` (those usable at `tick`,
+    /// see [`Input::get`]). For consumers that check sequence numbers (valve-io): a sample that
+    /// was overwritten before being handed out is lost and shows up as a sequence gap.
+    /// Returns how many were handed out.
+    #[inline]
+    pub fn for_each_new(&mut self, tick: &Tick, mut f: impl FnMut(&T)) -> usize {
+        let mut n = 0;
+        self.next_new = self.ring.visit_from(self.next_new, tick.input_cap(self.lag), |s| {
+            n += 1;
+            f(s)
+        });
+        n
     }
 
     /// Samples received since start.
@@ -572,6 +610,12 @@ impl<T: Sample> Output<T> {
         self.send_raw(sample)
     }
 
+    /// Stamp `sample` as the next sample without sending it (test helpers that forge faults).
+    #[inline]
+    pub fn stamp(&mut self, sample: &mut T, tick: &Tick, origin_ns: u64) {
+        self.stamper.stamp(sample.header_mut(), tick.k, tick.now_ns(), origin_ns);
+    }
+
     /// Send `sample` exactly as given (header untouched): test helpers and re-publishers.
     #[inline]
     pub fn send_raw(&self, sample: &T) -> Result<(), IpcError> {
@@ -626,6 +670,24 @@ mod tests {
         // real time: the newest regardless of tick
         let rt = Tick::realtime(1, 1_000_000, 0);
         assert_eq!(inp.get(&rt).map(|s| s.header.tick), Some(3));
+        // every new sample once, oldest first, respecting the lockstep cap
+        let mut seen = Vec::new();
+        assert_eq!(inp.for_each_new(&t3, |s| seen.push(s.header.seq)), 2);
+        assert_eq!(seen, vec![1, 2]);
+        seen.clear();
+        assert_eq!(inp.for_each_new(&Tick::lockstep(4, 1_000_000), |s| seen.push(s.header.seq)), 1);
+        assert_eq!(seen, vec![3]);
+        assert_eq!(inp.for_each_new(&Tick::lockstep(9, 1_000_000), |_| ()), 0);
+        // more than the ring holds between two calls: the overwritten ones are lost
+        let n = RING as u64 + 3;
+        for k in 4..4 + n {
+            out.publish(&mut CylinderCommand::default(), &Tick::lockstep(k, 1_000_000), 0).expect("send");
+        }
+        inp.poll().expect("poll");
+        seen.clear();
+        inp.for_each_new(&rt, |s| seen.push(s.header.seq));
+        let last = 3 + n;
+        assert_eq!(seen, (last + 1 - RING as u64..=last).collect::<Vec<_>>());
     }
 
     #[test]

@@ -109,13 +109,19 @@ impl ServiceArgs {
     }
 }
 
-/// Initialise tracing to stderr (`RUST_LOG`, default `info` with iceoryx2 at `warn`). Safe to call
-/// more than once.
+/// Initialise tracing to stderr (`RUST_LOG`, default `info` with iceoryx2 at `warn`; colours only
+/// on a terminal, so log files and the journal stay plain). Safe to call more than once.
 pub fn init_tracing() {
     use tracing_subscriber::EnvFilter;
     let filter = EnvFilter::try_from_default_env().unwrap_or_else(|_| EnvFilter::new("info,iceoryx2=warn"));
-    let _ =
-        tracing_subscriber::fmt().with_env_filter(filter).with_writer(std::io::stderr).with_target(false).try_init();
+    use std::io::IsTerminal;
+    let ansi = std::io::stderr().is_terminal();
+    let _ = tracing_subscriber::fmt()
+        .with_env_filter(filter)
+        .with_writer(std::io::stderr)
+        .with_target(false)
+        .with_ansi(ansi)
+        .try_init();
 }
 
 /// A started service: its deployment, node, stop flag and counters.

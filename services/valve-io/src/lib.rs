@@ -187,19 +187,23 @@ impl ValveIo {
         }
     }
 
-    /// One cycle: the newest command and verdict at hand (the same sample again is not new).
-    pub fn step(&mut self, cmd: Option<&ValveCommand>, safety: Option<&SafetyState>) -> ValveOutputs {
+    /// Offer a received command. Offer every sample that arrived since the last cycle, oldest
+    /// first ([`henre_runtime::Input::for_each_new`]) so the sequence check sees the stream as
+    /// it was sent; the same sample offered again is ignored. The newest offered sample decides
+    /// whether this cycle's output is rejected.
+    pub fn offer(&mut self, c: &ValveCommand) {
+        let key = (c.header.seq, c.header.stamp_ns);
+        if self.last_key != Some(key) {
+            self.last_key = Some(key);
+            self.accept(c);
+        }
+    }
+
+    /// Decide this cycle's output from the commands offered and the newest verdict at hand.
+    pub fn step(&mut self, safety: Option<&SafetyState>) -> ValveOutputs {
         let before = self.safety.invalid();
         self.safety.observe(safety);
         self.rejections.safety_invalid += self.safety.invalid() - before;
-        self.age = self.age.saturating_add(1);
-        if let Some(c) = cmd {
-            let key = (c.header.seq, c.header.stamp_ns);
-            if self.last_key != Some(key) {
-                self.last_key = Some(key);
-                self.accept(c);
-            }
-        }
         let out = if !self.safety.fresh() {
             ValveOutputs::neutral(Neutral::SafetyStale, false)
         } else if !self.safety.motion_allowed() {
@@ -222,6 +226,10 @@ impl ValveIo {
             self.stale_events += 1;
         }
         self.neutral = out.neutral;
+        // A rejection holds for the cycle it arrived in; the age counts cycles since the last
+        // accepted command.
+        self.rejected_now = false;
+        self.age = self.age.saturating_add(1);
         out
     }
 
@@ -229,31 +237,45 @@ impl ValveIo {
         self.rejected_now = true;
         if let Err(e) = c.validate() {
             self.rejections.count(&e);
+            // The output is neutral already; the next sample starts the sequence afresh so one
+            // garbled sample is counted once, not again as a gap.
+            self.last_seq = None;
             return;
         }
         if c.header.source != ServiceId::Supervisor as u32 {
             self.rejections.wrong_source += 1;
+            self.last_seq = None;
             return;
         }
         let seq = c.header.seq;
-        let prev = self.last_seq.replace(seq);
-        match prev {
-            Some(p) if seq == p + 1 => {}
+        match self.last_seq {
             None => {}
+            Some(p) if seq == p + 1 => {}
             // A restarted publisher counts from 1 again: a new stream, not a gap.
             Some(_) if seq == 1 => self.restarts += 1,
             Some(p) if seq > p + 1 => {
                 self.rejections.sequence_gap += 1;
+                self.last_seq = Some(seq);
                 return;
             }
+            // An old sample (duplicate or reordered): ignored, the stream position is kept.
             Some(_) => {
                 self.rejections.sequence_backwards += 1;
                 return;
             }
         }
+        self.last_seq = Some(seq);
         self.rejected_now = false;
         self.accepted = Some(*c);
         self.age = 0;
+    }
+
+    /// Convenience for one sample per cycle: [`ValveIo::offer`] then [`ValveIo::step`].
+    pub fn step_with(&mut self, cmd: Option<&ValveCommand>, safety: Option<&SafetyState>) -> ValveOutputs {
+        if let Some(c) = cmd {
+            self.offer(c);
+        }
+        self.step(safety)
     }
 
     /// Check a sensor frame from the backend: channels flagged valid but not finite are
@@ -396,7 +418,7 @@ mod tests {
     #[test]
     fn passes_a_valid_fresh_command_when_released() {
         let mut v = ValveIo::new(&cfg());
-        let o = v.step(Some(&cmd(1, 7.5)), Some(&safety(1, false)));
+        let o = v.step_with(Some(&cmd(1, 7.5)), Some(&safety(1, false)));
         assert_eq!(o.neutral, Neutral::No);
         assert_eq!((o.spool_voltage[0], o.relief_voltage, o.enable), (7.5, 5.0, true));
         assert_eq!(v.state(), ServiceState::Holding, "no sensors yet");
@@ -410,12 +432,12 @@ mod tests {
         let c = cmd(1, 8.0);
         // accepted in cycle 1, not renewed in cycles 2, 3, 4: stale (3 cycles) in cycle 4
         for s in 1..=4u64 {
-            let o = v.step(Some(&c), Some(&safety(s, false)));
+            let o = v.step_with(Some(&c), Some(&safety(s, false)));
             assert_eq!(o.neutral, if s < 4 { Neutral::No } else { Neutral::Stale }, "cycle {s}");
         }
-        assert_eq!(v.step(Some(&c), Some(&safety(5, false))).neutral, Neutral::Stale);
+        assert_eq!(v.step_with(Some(&c), Some(&safety(5, false))).neutral, Neutral::Stale);
         assert_eq!(v.stale_events(), 1);
-        assert_eq!(v.step(Some(&cmd(2, 8.0)), Some(&safety(6, false))).neutral, Neutral::No);
+        assert_eq!(v.step_with(Some(&cmd(2, 8.0)), Some(&safety(6, false))).neutral, Neutral::No);
     }
 
     #[test]
@@ -426,23 +448,24 @@ mod tests {
             s += 1;
             safety(s, false)
         };
-        assert_eq!(v.step(Some(&cmd(1, 7.0)), Some(&sf())).neutral, Neutral::No);
+        assert_eq!(v.step_with(Some(&cmd(1, 7.0)), Some(&sf())).neutral, Neutral::No);
         let mut bad = cmd(2, f64::NAN);
-        assert_eq!(v.step(Some(&bad), Some(&sf())).neutral, Neutral::Rejected);
+        assert_eq!(v.step_with(Some(&bad), Some(&sf())).neutral, Neutral::Rejected);
         bad = cmd(3, 11.0);
-        assert_eq!(v.step(Some(&bad), Some(&sf())).neutral, Neutral::Rejected);
+        assert_eq!(v.step_with(Some(&bad), Some(&sf())).neutral, Neutral::Rejected);
         bad = cmd(4, 7.0);
         bad.header.schema_version = 9;
-        assert_eq!(v.step(Some(&bad), Some(&sf())).neutral, Neutral::Rejected);
+        assert_eq!(v.step_with(Some(&bad), Some(&sf())).neutral, Neutral::Rejected);
         bad = cmd(5, 7.0);
         bad.header.source = ServiceId::Planner as u32;
-        assert_eq!(v.step(Some(&bad), Some(&sf())).neutral, Neutral::Rejected);
-        // sequence: last accepted seq was 1; rejected samples don't advance it except gaps
-        assert_eq!(v.step(Some(&cmd(2, 7.0)), Some(&sf())).neutral, Neutral::No);
-        assert_eq!(v.step(Some(&cmd(9, 7.0)), Some(&sf())).neutral, Neutral::Rejected, "gap");
-        assert_eq!(v.step(Some(&cmd(10, 7.0)), Some(&sf())).neutral, Neutral::No, "resynchronised");
-        assert_eq!(v.step(Some(&cmd(4, 7.0)), Some(&sf())).neutral, Neutral::Rejected, "backwards");
-        assert_eq!(v.step(Some(&cmd(1, 7.0)), Some(&sf())).neutral, Neutral::No, "publisher restart");
+        assert_eq!(v.step_with(Some(&bad), Some(&sf())).neutral, Neutral::Rejected);
+        // after a rejected sample the sequence restarts: the next valid one is accepted
+        assert_eq!(v.step_with(Some(&cmd(2, 7.0)), Some(&sf())).neutral, Neutral::No);
+        assert_eq!(v.step_with(Some(&cmd(9, 7.0)), Some(&sf())).neutral, Neutral::Rejected, "gap");
+        assert_eq!(v.step_with(Some(&cmd(10, 7.0)), Some(&sf())).neutral, Neutral::No, "resynchronised");
+        assert_eq!(v.step_with(Some(&cmd(4, 7.0)), Some(&sf())).neutral, Neutral::Rejected, "backwards");
+        assert_eq!(v.step_with(Some(&cmd(11, 7.0)), Some(&sf())).neutral, Neutral::No, "stream position kept");
+        assert_eq!(v.step_with(Some(&cmd(1, 7.0)), Some(&sf())).neutral, Neutral::No, "publisher restart");
         let r = v.rejections();
         assert_eq!(
             (r.not_finite, r.out_of_range, r.schema, r.wrong_source, r.sequence_gap, r.sequence_backwards),
@@ -453,19 +476,40 @@ mod tests {
     }
 
     #[test]
+    fn several_samples_in_one_cycle_are_checked_in_order() {
+        let mut v = ValveIo::new(&cfg());
+        v.offer(&cmd(1, 7.0));
+        v.offer(&cmd(2, 7.5));
+        let o = v.step(Some(&safety(1, false)));
+        assert_eq!((o.neutral, o.spool_voltage[0]), (Neutral::No, 7.5));
+        v.offer(&cmd(3, 8.0));
+        v.offer(&cmd(3, 8.0));
+        assert_eq!(v.step(Some(&safety(2, false))).spool_voltage[0], 8.0);
+        assert_eq!(v.rejections().total(), 0);
+        // a bad sample followed by a good one in the same cycle: the newest decides
+        v.offer(&cmd(4, f64::NAN));
+        v.offer(&cmd(5, 7.0));
+        assert_eq!(v.step(Some(&safety(3, false))).neutral, Neutral::No);
+        assert_eq!(v.rejections().not_finite, 1);
+        v.offer(&cmd(6, 7.0));
+        v.offer(&cmd(7, f64::NAN));
+        assert_eq!(v.step(Some(&safety(4, false))).neutral, Neutral::Rejected);
+    }
+
+    #[test]
     fn safety_hold_or_stale_verdict_forces_neutral_and_drops_enable() {
         let mut v = ValveIo::new(&cfg());
-        let o = v.step(Some(&cmd(1, 7.0)), None);
+        let o = v.step_with(Some(&cmd(1, 7.0)), None);
         assert_eq!((o.neutral, o.enable), (Neutral::SafetyStale, false));
-        let o = v.step(Some(&cmd(2, 7.0)), Some(&safety(1, true)));
+        let o = v.step_with(Some(&cmd(2, 7.0)), Some(&safety(1, true)));
         assert_eq!((o.neutral, o.enable, o.spool_voltage[0], o.relief_voltage), (Neutral::SafetyHold, false, 6.0, 0.0));
         let same = safety(2, false);
-        assert_eq!(v.step(Some(&cmd(3, 7.0)), Some(&same)).neutral, Neutral::No);
+        assert_eq!(v.step_with(Some(&cmd(3, 7.0)), Some(&same)).neutral, Neutral::No);
         for c in 4..8 {
-            v.step(Some(&cmd(c, 7.0)), Some(&same));
+            v.step_with(Some(&cmd(c, 7.0)), Some(&same));
         }
         assert_eq!(
-            v.step(Some(&cmd(8, 7.0)), Some(&same)).neutral,
+            v.step_with(Some(&cmd(8, 7.0)), Some(&same)).neutral,
             Neutral::SafetyStale,
             "watchdog silent for 5 cycles"
         );

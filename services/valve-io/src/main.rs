@@ -61,8 +61,9 @@ fn main() -> anyhow::Result<()> {
             origin_ns = f.header.stamp_ns;
         }
         cycle.await_inputs(&tick, &mut [&mut command, &mut safety], wait_ns)?;
+        command.for_each_new(&tick, |c| vio.offer(c));
         let cmd = command.get(&tick);
-        let out = vio.step(cmd, safety.get(&tick));
+        let out = vio.step(safety.get(&tick));
         backend.write(&tick, &out)?;
         if out.neutral == Neutral::No
             && !tick.lockstep
