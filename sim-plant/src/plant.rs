@@ -1006,6 +1006,7 @@ impl Plant {
         let x_new: [f64; 4] = std::array::from_fn(|i| self.state.spools[i].x_m);
 
         let snapshot = self.state.clone_numeric();
+        let rates_before = self.state.joint_rates;
         if self.p.compliance.is_some() {
             self.step_dynamic(&x_old, &x_new, relief_v, tgain, env);
         } else {
@@ -1031,7 +1032,7 @@ impl Plant {
         }
         self.state.time_s = (self.state.ticks + 1) as f64 * TICK_S;
         self.state.ticks += 1;
-        self.state.previous_rates = self.state.joint_rates;
+        self.state.previous_rates = rates_before;
         self.outputs(env)
     }
 
@@ -1048,21 +1049,24 @@ impl Plant {
         for j in 0..4 {
             tau[j] = g[j] - tau_env[j];
         }
+        let drive_rates = [self.state.swing_drive[1], qd[1], qd[2], qd[3]];
+        for j in 0..4 {
+            tau[j] += self.friction_torque(&ports, j, drive_rates[j]).0;
+        }
+        // inverse dynamics of the flow-imposed motion: reported in the pressures, not fed back
+        // into the stall rule (the kinematic structure has no inertia to decelerate)
+        let mut tau_inertial = [0.0; 4];
         if self.p.rigid_body {
             let terms = self.arm.terms(&q, &qd);
             let acc: [f64; 4] = std::array::from_fn(|j| (qd[j] - self.state.previous_rates[j]) / dt);
-            tau[0] += terms.m11 * acc[0] + terms.v[0];
+            tau_inertial[0] = terms.m11 * acc[0] + terms.v[0];
             for r in 0..3 {
                 let mut s = terms.v[r + 1];
                 for c in 0..3 {
                     s += terms.m_arm[r][c] * acc[c + 1];
                 }
-                tau[r + 1] += s;
+                tau_inertial[r + 1] = s;
             }
-        }
-        let drive_rates = [self.state.swing_drive[1], qd[1], qd[2], qd[3]];
-        for j in 0..4 {
-            tau[j] += self.friction_torque(&ports, j, drive_rates[j]).0;
         }
         let p_s = self.state.supply_pressure_pa;
         let ceiling = match self.p.regulator {
@@ -1082,7 +1086,7 @@ impl Plant {
             let qn = g * tgain * v.nominal_flow(xf);
             let (pc_prev, pr_prev) = (self.state.cap_pressure_pa[j], self.state.rod_pressure_pa[j]);
             if qn == 0.0 {
-                let (pc, pr) = self.hold_pressures(&ports, j, tau[j], pc_prev, pr_prev);
+                let (pc, pr) = self.hold_pressures(&ports, j, tau[j] + tau_inertial[j], pc_prev, pr_prev);
                 self.state.cap_pressure_pa[j] = pc;
                 self.state.rod_pressure_pa[j] = pr;
                 self.internals.stall[j] = 1.0;
@@ -1090,16 +1094,16 @@ impl Plant {
             }
             dir[j] = if qn > 0.0 { 1 } else { -1 };
             let (dv_in, dv_out) = if qn > 0.0 { (ports.dvc[j], ports.dvr[j]) } else { (ports.dvr[j], ports.dvc[j]) };
-            // meter-out back pressure from last tick's flow
-            let q_out = (self.internals.outflow_m3s[j]).abs();
-            let k_out = g * tgain * v.orifice_coefficient(xf);
-            let p_out = if k_out > 0.0 { pt + (q_out / k_out).powi(2) } else { pt };
-            let (mut pi, mut po) = ((tau[j] - p_out * dv_out) / dv_in, p_out);
-            if !(pi >= pt) {
-                pi = pt;
-                po = ((tau[j] - pt * dv_in) / dv_out).max(pt);
-            }
-            p_in[j] = pi;
+            // meter-out back pressure of the demanded flow: Q_out = Q_in |∂V_out/∂V_in| through
+            // K_q(x) = Q_nom(x)/√Δp_nom, so (Q_out/K_q)² = Δp_nom (∂V_out/∂V_in)²
+            let ratio = if dv_in.abs() > 1e-12 { dv_out / dv_in } else { 0.0 };
+            let p_out = pt + v.compensator_margin_pa * ratio * ratio;
+            let split = |tau: f64| {
+                let pi = (tau - p_out * dv_out) / dv_in;
+                if pi >= pt { (pi, p_out) } else { (pt, ((tau - pt * dv_in) / dv_out).max(pt)) }
+            };
+            p_in[j] = split(tau[j]).0;
+            let (pi, po) = split(tau[j] + tau_inertial[j]);
             if qn > 0.0 {
                 self.state.cap_pressure_pa[j] = pi;
                 self.state.rod_pressure_pa[j] = po;
@@ -1112,7 +1116,7 @@ impl Plant {
             match self.p.comp {
                 Some(c) if self.p.compensators => {
                     let (k_m, k_c, dp_set) = self.meter_coefficients(j, xf, c, tgain);
-                    let avail = p_s - pi;
+                    let avail = p_s - p_in[j];
                     let a_req = compensator_opening_required(k_m, k_c, dp_set, avail).clamp(c.min_opening, 1.0);
                     let a = &mut self.state.compensator_opening[j];
                     *a += dt / (c.tau_s + dt) * (a_req - *a);
@@ -1122,11 +1126,11 @@ impl Plant {
                 }
                 _ if !self.p.compensators => {
                     let k = g * tgain * v.orifice_coefficient(xf);
-                    qa = k * orifice(p_s - pi, self.p.p_tr).0.max(0.0);
+                    qa = k * orifice(p_s - p_in[j], self.p.p_tr).0.max(0.0);
                     self.internals.stall[j] = qa / qn.abs();
                 }
                 _ => {
-                    let s = ((ceiling - pi) / self.p.stall_band).clamp(0.0, 1.0);
+                    let s = ((ceiling - p_in[j]) / self.p.stall_band).clamp(0.0, 1.0);
                     qa *= s;
                     self.internals.stall[j] = s;
                 }
