@@ -2,8 +2,10 @@
 //! a wall in a test) is an [`Environment`] that turns the bucket-tip state into a wrench on the
 //! bucket. Both plant levels accept it; the soil crate's model is connected through it.
 //!
-//! Conventions (as the soil crate's `TipKinematics`/`Wrench`): cylindrical task space of the
-//! distal point P04 (SPEC §2): `[θ, r, z, φ]`, φ = θ2 + θ3 + θ4 − π (Eq. 3.9). The wrench is
+//! Conventions (as the soil crate's `TipKinematics`/`Wrench` and `henre-machine`'s task
+//! velocity): cylindrical task space of the distal point P04 (SPEC §2): pose `[θ, r, z, φ]`,
+//! φ = θ2 + θ3 + θ4 − π (Eq. 3.9); rates `[v_θ = r θ̇1, ṙ, ż, φ̇]` (the swing entry is the
+//! tangential speed in m/s, the first row of Eq. 3.31). The wrench is
 //! the force/torque of the environment **on** the bucket at the tip; the plant maps it to joint
 //! torques with the distal Jacobian, τ = J_dcylᵀ [f_swing, f_r, f_z, τ_φ] (first row of J_dcyl
 //! is the tangential speed r θ̇1). `PlantTruth::bucket_force` reports the opposite (the force of
@@ -16,7 +18,7 @@ use henre_shared_types::PlantTruth;
 pub struct TipState {
     /// `[θ (rad), r (m), z (m), φ (rad)]`.
     pub pose: [f64; 4],
-    /// `[θ̇ (rad/s), ṙ (m/s), ż (m/s), φ̇ (rad/s)]`.
+    /// `[v_θ = r θ̇1 (m/s), ṙ (m/s), ż (m/s), φ̇ (rad/s)]`.
     pub rate: [f64; 4],
 }
 
@@ -135,6 +137,26 @@ impl Environment for StiffWall {
     fn fill_truth(&self, truth: &mut PlantTruth) {
         truth.object_contact = u32::from(self.in_contact);
         truth.object_force_n = truth.bucket_force[0].hypot(truth.bucket_force[1]);
+    }
+}
+
+/// The soil crate's model (DiMaio soil, trench, bucket fill, buried objects) as the plant's
+/// environment: the soil and object wrench act on the bucket; the truth gets the object force,
+/// the volumes and the contact flags.
+impl Environment for henre_soil::Soil {
+    fn wrench(&mut self, tip: &TipState, dt_s: f64) -> BucketWrench {
+        let w = self.step(&henre_soil::TipKinematics::new(tip.pose, tip.rate), dt_s).total();
+        BucketWrench { f_swing_n: w.f_swing_n, f_r_n: w.f_r_n, f_z_n: w.f_z_n, tau_phi_nm: w.tau_phi_nm }
+    }
+
+    fn fill_truth(&self, truth: &mut PlantTruth) {
+        let last = self.last();
+        truth.object_force_n = last.object.planar_force_n();
+        truth.bucket_volume_m3 = self.bucket_m3();
+        truth.removed_volume_m3 = self.removed_m3();
+        truth.pile_volume_m3 = self.pile_m3();
+        truth.soil_contact = u32::from(last.in_soil);
+        truth.object_contact = u32::from(last.object_contact());
     }
 }
 

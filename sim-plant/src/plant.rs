@@ -912,9 +912,7 @@ impl Plant {
             return [0.0; 4];
         }
         let (pose, jac) = self.machine.forward_and_jacobian(q, ControlPoint::Distal);
-        let v = jac.task_velocity(qd);
-        let rate = [qd[0], v[1], v[2], v[3]];
-        let tip = TipState { pose: [pose.theta, pose.r, pose.z, pose.phi], rate };
+        let tip = TipState { pose: [pose.theta, pose.r, pose.z, pose.phi], rate: jac.task_velocity(qd) };
         let mut w = env.wrench(&tip, dt);
         if !w.is_finite() {
             self.faults.invalid_wrench += 1;

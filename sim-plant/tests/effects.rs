@@ -287,6 +287,32 @@ fn temperature_warms_the_oil_and_raises_the_flow() {
     assert_eq!(r.last().unwrap().s.oil_temperature_c, 40.0, "reduced at the reference temperature");
 }
 
+/// The soil crate's model plugs in as the environment: digging down into the ground meets
+/// resistance, fills the truth's soil flags, and the reduced and hifi plants both run with it.
+#[test]
+fn soil_environment_resists_digging_on_both_levels() {
+    let m = machine();
+    // start with the tip 15 cm above the ground (surface at z = −0.356 m), bucket teeth down
+    let pose = henre_machine::TaskPose::new(0.0, 2.0, -0.2, 1.9);
+    let joints = m.inverse(&pose, henre_machine::ControlPoint::Distal).unwrap();
+    let start = m.actuators_from_joints(&joints);
+    for spec in ["none", "all,-sensor_noise"] {
+        let mut p = plant_with(spec, Regulator::ElectroProportional, |c| c.initial.actuators = Some(start));
+        let mut soil = henre_soil::Soil::new(&henre_soil::SoilConfig::default()).unwrap();
+        // boom down (cylinder extends) pushes the bucket into the ground
+        let ticks = run_env(&mut p, 3.0, |_| inputs([N, 7.5, N, N], 8.0), &mut soil);
+        assert_eq!(ticks[0].truth.soil_contact, 0, "{spec}: starts above the ground");
+        let first = ticks.iter().find(|k| k.truth.soil_contact == 1).map(|k| k.t);
+        assert!(first.is_some(), "{spec}: the bucket reaches the soil");
+        let last = ticks.last().unwrap();
+        assert!(last.truth.soil_contact == 1, "{spec}: still in the soil");
+        assert!(last.truth.bucket_force[1] < -500.0, "{spec}: the bucket pushes down on the soil: {:?}", last.truth.bucket_force);
+        let free = rate(&ticks, 1, 0.3, 0.5);
+        let end = rate(&ticks, 1, 2.5, 3.0);
+        assert!(end < 0.5 * free, "{spec}: the soil slows the boom: {end} vs {free}");
+    }
+}
+
 /// Both plant levels accept an environment: pressing the bucket into a stiff wall raises the
 /// contact force until the cylinders stall; the truth reports the force on the environment.
 #[test]
