@@ -14,6 +14,8 @@
 //!   outside the workspace (target ≤ 2 µs).
 //! - `constrained_ik/gradient_8it`: weighted projected descent at the default 1 kHz budget of 8
 //!   iterations, warm start included (target ≤ 20 µs).
+//! - `constrained_ik/gradient_8it_cold`: the descent alone from mid-range joints every call (no
+//!   warm start), so the whole budget is spent — the per-call upper figure.
 //! - `constrained_velocity`: the constrained velocity map with an active limit.
 //! - `cylinders/actuators_and_jacobian`: joint → cylinder lengths and ∂y/∂θ (four-bar included).
 
@@ -121,6 +123,19 @@ fn bench(c: &mut Criterion) {
         })
     });
 
+    g.bench_function("constrained_ik/gradient_8it_cold", |b| {
+        // the descent alone from mid-range joints each call: all 8 iterations are used
+        let ik =
+            GradientIk::new(GradientIkConfig { warm_start_closed_form: false, ..GradientIkConfig::default() }).unwrap();
+        let l = m.limits;
+        let mid = [0.0, 0.5 * (l.min[1] + l.max[1]), 0.5 * (l.min[2] + l.max[2]), 0.5 * (l.min[3] + l.max[3])];
+        let mut k = 0;
+        b.iter(|| {
+            k = (k + 1) % targets.len();
+            black_box(ik.descend(&m, black_box(&targets[k]), ControlPoint::Distal, mid, 0))
+        })
+    });
+
     g.bench_function("constrained_velocity", |b| {
         let mut k = 0;
         b.iter(|| {
@@ -139,7 +154,7 @@ fn bench(c: &mut Criterion) {
         b.iter(|| {
             k = (k + 1) % joints.len();
             let q = black_box(&joints[k]);
-            black_box((m.actuators_from_joints(q), m.actuator_jacobian(q), m.swing_cylinders(q[0])))
+            black_box((m.actuators_and_jacobian(q), m.swing_cylinders(q[0])))
         })
     });
     g.finish();

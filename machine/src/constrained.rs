@@ -14,12 +14,16 @@
 //! 2. **Weighted optimisation** ([`GradientIk`]): minimise
 //!    L = ½ W_r Δr² + ½ W_z Δz² + ½ W_φ Δφ² (Eq. 3.47) over Ξ = (θ2, θ3, θ4) by projected
 //!    descent (Eq. 3.48–3.61) with the joint limits as box constraints and the r_min constraint
-//!    linearised through ∂Ξ/∂r (Eq. 3.62–3.65), a fixed iteration budget per call, warm-started
+//!    linearised through ∂r/∂Ξ (Eq. 3.62–3.65), a fixed iteration budget per call, warm-started
 //!    from the better (lower L) of the closed-form solution and the previous call's result.
-//!    The descent direction is the gradient scaled by the Gauss–Newton metric (JᵀWJ)⁻¹ — the
-//!    plain steepest descent of Eq. 3.48 needs thousands of iterations when W_φ ≪ W_r, and the
-//!    scaling keeps it a descent method on the same L with the same constraints. Each accepted
-//!    step decreases L (backtracking), so the result is never worse than the warm start.
+//!    Each iteration scales the gradient by the Gauss–Newton metric JᵀWJ and solves that
+//!    quadratic model over the box and the linearised r_min half-space exactly (a 3-variable
+//!    active-set QP whose multipliers play the role of the thesis' Λ), then backtracks on L
+//!    along the projected path, falling back to the plain steepest-descent direction of
+//!    Eq. 3.48; points that fall inside r_min are pushed back along ∂Ξ/∂r (Eq. 3.64). The plain
+//!    steepest descent of Eq. 3.48 alone needs thousands of iterations when W_φ ≪ W_r; the
+//!    metric keeps it a descent method on the same L with the same constraints, so every
+//!    accepted step lowers L and the answer is never worse than the warm start.
 //! 3. **Constrained velocity** ([`crate::Machine::constrained_joint_velocity`], Fig. 3.6–3.7):
 //!    with a joint at its limit (and the command pushing further) the joint's rate is fixed to
 //!    zero and the task velocity is mapped by weighted least squares on the remaining joints,

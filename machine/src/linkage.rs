@@ -185,28 +185,35 @@ impl BucketFourBar {
         if !(c_efh > -1.0 && c_efh < 1.0) {
             return None;
         }
-        let t_efh = c_efh.acos();
-        let s_efh = (1.0 - c_efh * c_efh).sqrt();
-        let (s, c) = (self.alpha_rad + t_efh).sin_cos();
-        let (rc, rs) = (fh * c, fh * s);
-        let hx = self.r_3i_m + rc;
-        let hy = self.r_fi_m + rs;
-        let t23h = hy.atan2(hx);
-        let r3h2 = hx * hx + hy * hy;
-        let r3h = r3h2.sqrt();
-        let c_h3g = (r3h2 + self.r_3g_m * self.r_3g_m - self.r_hg_m * self.r_hg_m) / (2.0 * r3h * self.r_3g_m);
+        let (s, c) = (self.alpha_rad + c_efh.acos()).sin_cos();
+        let h = [self.r_3i_m + fh * c, self.r_fi_m + fh * s];
+        let t23h = h[1].atan2(h[0]);
+        let r3h = h[0].hypot(h[1]);
+        let c_h3g = (r3h * r3h + self.r_3g_m * self.r_3g_m - self.r_hg_m * self.r_hg_m) / (2.0 * r3h * self.r_3g_m);
         if !(c_h3g > -1.0 && c_h3g < 1.0) {
             return None;
         }
-        let t_h3g = c_h3g.acos();
-        let s_h3g = (1.0 - c_h3g * c_h3g).sqrt();
-        let theta4 = wrap_angle(PI - (t23h + t_h3g + self.theta_g34_rad));
-        // Eq. 3.102-3.106 (Appendix A: wEFH, w23H, wH3G, C4)
+        let theta4 = wrap_angle(PI - (t23h + c_h3g.acos() + self.theta_g34_rad));
+        Some((theta4, self.derivative(y4, h), h))
+    }
+
+    /// ∂θ4/∂y4 at a cylinder length whose pin H is known (Eq. 3.102–3.106, Appendix A: wEFH,
+    /// w23H, wH3G, C4), without further trigonometric calls.
+    #[inline]
+    fn derivative(&self, y4: f64, h: [f64; 2]) -> f64 {
+        let (ef, fh) = (self.r_ef_m, self.r_fh_m);
+        let c_efh = (ef * ef + fh * fh - y4 * y4) / (2.0 * ef * fh);
+        let s_efh = (1.0 - c_efh * c_efh).max(0.0).sqrt();
+        let (rc, rs) = (h[0] - self.r_3i_m, h[1] - self.r_fi_m);
+        let r3h2 = h[0] * h[0] + h[1] * h[1];
+        let r3h = r3h2.sqrt();
+        let c_h3g = (r3h2 + self.r_3g_m * self.r_3g_m - self.r_hg_m * self.r_hg_m) / (2.0 * r3h * self.r_3g_m);
+        let s_h3g = (1.0 - c_h3g * c_h3g).max(0.0).sqrt();
         let w_efh = y4 / (ef * fh * s_efh);
         let w_23h = (self.r_3i_m * rc + self.r_fi_m * rs + fh * fh) / r3h2 * w_efh;
         let w_h3g =
             (self.r_fi_m * rc - self.r_3i_m * rs) * (self.r_3g_m * c_h3g - r3h) / (r3h2 * self.r_3g_m * s_h3g) * w_efh;
-        Some((theta4, -w_23h - w_h3g, [hx, hy]))
+        -w_23h - w_h3g
     }
 
     /// θ4 and ∂θ4/∂y4 from the bucket cylinder length (Eq. 3.93–3.107).
@@ -238,8 +245,7 @@ impl BucketFourBar {
         let (_, h) = self.g_and_h(theta4, self.branch)?;
         let e = self.e();
         let y4 = (h[0] - e[0]).hypot(h[1] - e[1]);
-        let (_, d, _) = self.forward(y4)?;
-        Some((y4, 1.0 / d))
+        Some((y4, 1.0 / self.derivative(y4, h)))
     }
 
     /// Pin positions for a bucket angle (stick frame).

@@ -691,6 +691,15 @@ impl Machine {
         Ok([actuators[0], t2.0, t3.0, t4.0])
     }
 
+    /// [`Machine::actuators_from_joints`] and [`Machine::actuator_jacobian`] from one evaluation
+    /// of each linkage (what a 1 kHz loop needs).
+    pub fn actuators_and_jacobian(&self, joints: &[f64; 4]) -> ([f64; 4], [f64; 4]) {
+        let (y2, d2) = self.boom.length_from_angle(joints[1]);
+        let (y3, d3) = self.stick.length_from_angle(joints[2]);
+        let (y4, d4) = self.four_bar.length_from_angle(joints[3]).unwrap_or((f64::NAN, f64::NAN));
+        ([joints[0], y2, y3, y4], [1.0, d2, d3, d4])
+    }
+
     /// `[1, ∂y2/∂θ2, ∂y3/∂θ3, ∂y4/∂θ4]` (m/rad) (Eq. 3.80, 3.90, 3.120). NaN where the
     /// bucket linkage cannot assemble.
     pub fn actuator_jacobian(&self, joints: &[f64; 4]) -> [f64; 4] {

@@ -139,7 +139,8 @@ fn bucket_four_bar_stays_away_from_toggle() {
             .min(ang(pins.h, [0.0, 0.0], pins.g))
             .min(ang(pins.f, pins.h, pins.g));
     }
-    assert!(worst.to_degrees() > 40.0, "worst transmission angle {} deg", worst.to_degrees());
+    eprintln!("worst transmission angle {:.1} deg", worst.to_degrees());
+    assert!(worst.to_degrees() > 45.0, "worst transmission angle {} deg", worst.to_degrees());
 }
 
 #[test]

@@ -263,3 +263,13 @@ fn bucket_pins_are_consistent() {
         assert!(d(p.e, o2) < m.dh.a3_m && d(p.e, p.c3) < m.dh.a3_m);
     }
 }
+
+#[test]
+fn combined_actuator_map_equals_the_separate_ones() {
+    let m = Machine::jd47();
+    for q in grid(&m, 5) {
+        let (y, d) = m.actuators_and_jacobian(&q);
+        assert_eq!(y, m.actuators_from_joints(&q));
+        assert_eq!(d, m.actuator_jacobian(&q));
+    }
+}
