@@ -387,6 +387,7 @@ pub static REGISTRY: [EffectSpec; N_EFFECTS] = [
             p("spool_sigma_m", "m", 1.0e-5, 0.0, 1.0e-3, false, "PVES spool position output"),
             p("flow_sigma_m3s", "m³/s", 2.0e-6, 0.0, 1.0e-4, false, "flow meter"),
             p("temperature_sigma_c", "°C", 0.05, 0.0, 5.0, false, "oil temperature"),
+            p("force_sigma_n", "N", 20.0, 0.0, 1.0e4, false, "load pin and link load cell"),
             p("adc_bits", "bit", 12.0, 6.0, 24.0, false, "ADC resolution over each sensor's range"),
         ],
     },

@@ -219,6 +219,7 @@ struct Noise {
     spool: f64,
     flow: f64,
     temp: f64,
+    force: f64,
     levels: f64,
 }
 
@@ -576,6 +577,7 @@ impl Plant {
                 spool: g(EffectId::SensorNoise, "spool_sigma_m"),
                 flow: g(EffectId::SensorNoise, "flow_sigma_m3s"),
                 temp: g(EffectId::SensorNoise, "temperature_sigma_c"),
+                force: g(EffectId::SensorNoise, "force_sigma_n"),
                 levels: 2f64.powf(g(EffectId::SensorNoise, "adc_bits").round()),
             }),
             temperature: on(EffectId::Temperature).then(|| Temperature {
@@ -1516,6 +1518,10 @@ impl Plant {
             enable_line: u32::from(self.internals.valves_powered),
             ..SensorFrame::default()
         };
+        if let Some(lc) = self.load_cell(&self.state.joints, &self.internals.wrench) {
+            s.load_cell_n = lc;
+            s.valid |= sensor_bits::LOAD_CELL;
+        }
         if let Some(m) = self.p.meter {
             let q = s.pump_flow_m3s;
             s.pump_flow_m3s = if q < m.min { 0.0 } else { q.min(m.max) };
@@ -1546,6 +1552,11 @@ impl Plant {
             s.load_sense_pressure_pa = quant(s.load_sense_pressure_pa + n(nz.p), 0.0, pmax);
             s.pump_flow_m3s = quant(s.pump_flow_m3s + n(nz.flow), 0.0, 1.0e-3);
             s.oil_temperature_c = quant(s.oil_temperature_c + n(nz.temp), -20.0, 120.0);
+            if s.valid & sensor_bits::LOAD_CELL != 0 {
+                for f in s.load_cell_n.iter_mut() {
+                    *f = quant(*f + n(nz.force), -2.0e4, 2.0e4);
+                }
+            }
         }
         let w = self.internals.wrench;
         let mut t = PlantTruth {
@@ -1557,6 +1568,39 @@ impl Plant {
         };
         env.fill_truth(&mut t);
         (s, t)
+    }
+
+    /// The bucket load cells (Eq. 5.39–5.43): the 2-axis load pin at C3 and the axial force of
+    /// the two-force link GH, from the quasi-static balance of the bucket (its weight, the
+    /// environment wrench at the tip, the link force at G and the pin reaction at C3; bucket
+    /// inertia neglected as in the thesis's load-cell reduction). Returns
+    /// `[F_x, F_y, F_GH]`: the force of the bucket on the pin in the stick frame (x from O3
+    /// towards O2, y = x turned clockwise) and the link force (tension > 0).
+    fn load_cell(&self, q: &[f64; 4], w: &BucketWrench) -> Option<[f64; 3]> {
+        let pins = self.machine.bucket_pins(q)?;
+        let link = &self.machine.links[3];
+        let g = henre_machine::GRAVITY_M_S2;
+        let psi4 = q[1] + q[2] + q[3] + link.centroid_gamma_rad;
+        let (s4, c4) = psi4.sin_cos();
+        let cross = |a: [f64; 2], b: [f64; 2]| a[0] * b[1] - a[1] * b[0];
+        let sub = |a: [f64; 2], b: [f64; 2]| [a[0] - b[0], a[1] - b[1]];
+        let rc = [link.centroid_l_m * c4, link.centroid_l_m * s4];
+        let rg = sub(pins.g, pins.c3);
+        let rt = sub(pins.tip, pins.c3);
+        let f_grav = [0.0, -link.mass_kg * g];
+        let f_env = [w.f_r_n, w.f_z_n];
+        let d = cross(rg, pins.gh_unit);
+        if d.abs() < 1e-9 {
+            return None;
+        }
+        let f_gh = -(cross(rc, f_grav) + cross(rt, f_env) + w.tau_phi_nm) / d;
+        // reaction of the stick pin on the bucket, and its opposite: the bucket on the pin
+        let r = [-(f_gh * pins.gh_unit[0] + f_grav[0] + f_env[0]), -(f_gh * pins.gh_unit[1] + f_grav[1] + f_env[1])];
+        let (s23, c23) = (q[1] + q[2]).sin_cos();
+        let xs = [-c23, -s23];
+        let ys = [xs[1], -xs[0]];
+        let on_pin = [-r[0], -r[1]];
+        Some([on_pin[0] * xs[0] + on_pin[1] * xs[1], on_pin[0] * ys[0] + on_pin[1] * ys[1], f_gh])
     }
 
     /// Kinetic energy of the arm (and the swing drive behind the backlash) (J).

@@ -306,7 +306,11 @@ fn soil_environment_resists_digging_on_both_levels() {
         assert!(first.is_some(), "{spec}: the bucket reaches the soil");
         let last = ticks.last().unwrap();
         assert!(last.truth.soil_contact == 1, "{spec}: still in the soil");
-        assert!(last.truth.bucket_force[1] < -500.0, "{spec}: the bucket pushes down on the soil: {:?}", last.truth.bucket_force);
+        assert!(
+            last.truth.bucket_force[1] < -500.0,
+            "{spec}: the bucket pushes down on the soil: {:?}",
+            last.truth.bucket_force
+        );
         let free = rate(&ticks, 1, 0.3, 0.5);
         let end = rate(&ticks, 1, 2.5, 3.0);
         assert!(end < 0.5 * free, "{spec}: the soil slows the boom: {end} vs {free}");

@@ -258,3 +258,31 @@ fn step_size_convergence() {
     assert!(at10.max_position_error_m < 1e-4, "10 sub-steps: {at10:?}");
     assert!(at10.max_pressure_error_pa < 0.3e6, "10 sub-steps: {at10:?}");
 }
+
+/// The load cells (Eq. 5.39–5.43): the moment the link GH carries about the bucket pin equals
+/// the bucket cylinder's joint torque (four-bar transmission vs ∂y4/∂θ4 of the machine) and the
+/// bucket's gravity torque at rest; the pin carries the rest of the bucket's weight.
+#[test]
+fn load_cells_balance_the_bucket() {
+    let m = machine();
+    let mut p = hifi("-sensor_noise,-leakage", Regulator::ElectroProportional);
+    let ticks = run(&mut p, 1.0, |_| inputs([N; 4], 7.0));
+    let k = ticks.last().unwrap();
+    assert!(k.s.valid & sensor_bits::LOAD_CELL != 0);
+    let q = k.truth.joint_position;
+    let pins = m.bucket_pins(&q).unwrap();
+    let rg = [pins.g[0] - pins.c3[0], pins.g[1] - pins.c3[1]];
+    let f_gh = k.s.load_cell_n[2];
+    let tau_link = f_gh * (rg[0] * pins.gh_unit[1] - rg[1] * pins.gh_unit[0]);
+    let cyl = m.cylinder(henre_machine::CylinderId::Bucket);
+    let d4 = m.actuator_jacobian(&q)[3];
+    let tau_hyd = d4 * (cyl.cap_area_m2 * k.s.cap_pressure_pa[3] - cyl.rod_area_m2 * k.s.rod_pressure_pa[3]);
+    let g4 = m.gravity_torques(&q)[3];
+    assert!((tau_link - g4).abs() < 0.02 * g4.abs(), "link torque {tau_link} vs gravity {g4}");
+    assert!((tau_hyd - g4).abs() < 0.05 * g4.abs(), "cylinder torque {tau_hyd} vs gravity {g4}");
+    // force balance: pin + link + weight = 0 → |pin| ≥ |weight − link|
+    let w = m.links[3].mass_kg * henre_machine::GRAVITY_M_S2;
+    let pin = k.s.load_cell_n[0].hypot(k.s.load_cell_n[1]);
+    let link = [f_gh * pins.gh_unit[0], f_gh * pins.gh_unit[1] - w];
+    assert!((pin - link[0].hypot(link[1])).abs() < 1e-6 * pin.max(1.0), "pin {pin}");
+}
