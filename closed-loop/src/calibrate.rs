@@ -1,0 +1,1 @@
+//! Relief-valve calibration (see issue 5).
