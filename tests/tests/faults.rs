@@ -284,13 +284,9 @@ fn corrupted_commands_go_neutral_and_are_counted_and_logged() -> anyhow::Result<
     Ok(())
 }
 
-/// The supervisor's heartbeat ticks, in arrival order.
-fn supervisor_beats(log: &Log) -> Vec<u64> {
-    log.heartbeats
-        .iter()
-        .filter(|r| r.s.header.source == ServiceId::Supervisor as u32)
-        .map(|r| r.s.header.tick)
-        .collect()
+/// The heartbeat ticks of `s`, in arrival order.
+fn beats_of(log: &Log, s: ServiceId) -> Vec<u64> {
+    log.heartbeats.iter().filter(|r| r.s.header.source == s as u32).map(|r| r.s.header.tick).collect()
 }
 
 #[test]
@@ -300,24 +296,42 @@ fn a_stalling_producer_is_held_then_released_and_a_hung_one_stays_held() -> anyh
     spec.extra_args.push((ServiceId::Supervisor, stall));
     let mut h = Harness::start("stall", spec)?;
     h.wait_for_motion(MOTION_TIMEOUT)?;
-    let stalled =
-        h.wait_until(Duration::from_secs(5), |l| supervisor_beats(l).windows(2).any(|w| w[1] >= w[0] + 35))?;
+    // The producer's own stall: a gap in its heartbeats while valve-io kept running (a pause of
+    // the whole machine on a loaded CI box is not the producer's stall).
+    let stall_window = |l: &Log| -> Option<(u64, u64)> {
+        let vio: Vec<u64> = beats_of(l, ServiceId::ValveIo);
+        beats_of(l, ServiceId::Supervisor)
+            .windows(2)
+            .find(|w| w[1] >= w[0] + 35 && vio.iter().filter(|t| **t > w[0] && **t < w[1]).count() >= 20)
+            .map(|w| (w[0], w[1]))
+    };
+    let stalled = h.wait_until(Duration::from_secs(5), |l| stall_window(l).is_some())?;
     assert!(stalled, "the producer did not stall");
     h.run_for(Duration::from_millis(400))?;
-    let beats = supervisor_beats(&h.probe.log);
-    let w = beats.windows(2).find(|w| w[1] >= w[0] + 35).expect("stall");
-    let (from, to) = (w[0], w[1]);
-    let hold = h.probe.log.safety.iter().find(|r| {
+    let (from, to) = stall_window(&h.probe.log).expect("stall");
+    let log = &h.probe.log;
+    let hold = log.safety.iter().find(|r| {
         r.s.header.tick > from
             && r.s.header.tick <= to + 2
             && r.s.hold == 1
             && r.s.late_services & ServiceId::Supervisor.bit() != 0
     });
-    let hold = hold.unwrap_or_else(|| panic!("no hold naming the producer during its {} ms stall", to - from));
+    let hold = hold.unwrap_or_else(|| {
+        let around: Vec<(i64, u32, u32)> = log
+            .safety
+            .iter()
+            .filter(|r| r.s.header.tick + 5 >= from && r.s.header.tick <= to + 20)
+            .map(|r| (r.s.header.tick as i64 - from as i64, r.s.hold, r.s.late_services))
+            .collect();
+        panic!(
+            "no hold naming the producer during its {} ms stall; verdicts (tick-from, hold, late): {around:?}",
+            to - from
+        )
+    });
     report("40 ms stall", "watchdog hold after last heartbeat", format!("{} ms", hold.s.header.tick - from));
-    let released = h.probe.log.safety.iter().any(|r| r.s.header.tick > to && r.s.hold == 0);
+    let released = log.safety.iter().any(|r| r.s.header.tick > to && r.s.hold == 0);
     assert!(released, "no release after the stall:\n{}", h.logs());
-    let misses = h.probe.log.last_heartbeat(ServiceId::Supervisor).map_or(0, |b| b.deadline_misses);
+    let misses = log.last_heartbeat(ServiceId::Supervisor).map_or(0, |b| b.deadline_misses);
     assert!(misses >= 35, "stall counted as deadline misses ({misses})");
     drop(h);
 
@@ -325,24 +339,29 @@ fn a_stalling_producer_is_held_then_released_and_a_hung_one_stays_held() -> anyh
     spec.extra_args.push((ServiceId::Supervisor, vec!["--hang-after-ms".into(), "1500".into()]));
     let mut h = Harness::start("hang", spec)?;
     h.wait_for_motion(MOTION_TIMEOUT)?;
+    // hung: no producer heartbeat for 100 ms of valve-io's ticks
     let hung = h.wait_until(Duration::from_secs(5), |l| {
-        let last = l.heartbeats.iter().rev().find(|r| r.s.header.source == ServiceId::Supervisor as u32);
-        last.is_some_and(|r| henre_runtime::clock::monotonic_ns() - r.at_ns > 100_000_000)
+        let last = beats_of(l, ServiceId::Supervisor).last().copied().unwrap_or(0);
+        beats_of(l, ServiceId::ValveIo).last().is_some_and(|t| *t > last + 100)
     })?;
     assert!(hung, "the producer did not hang");
     h.run_for(Duration::from_millis(300))?;
-    let last = *supervisor_beats(&h.probe.log).last().expect("beats");
-    let s = h.probe.log.last_safety().copied().expect("verdicts");
-    assert_eq!(s.hold, 1, "a hung producer keeps the machine held");
-    assert_ne!(s.late_services & ServiceId::Supervisor.bit(), 0, "the producer is named late");
+    let last = *beats_of(&h.probe.log, ServiceId::Supervisor).last().expect("beats");
+    let late: Vec<_> =
+        h.probe.log.safety.iter().filter(|r| r.s.header.tick > last + 2 * HEARTBEAT_DEADLINE_MS).collect();
+    assert!(!late.is_empty());
+    for r in &late {
+        assert_eq!(r.s.hold, 1, "released at tick {} while the producer hangs", r.s.header.tick);
+        assert_ne!(r.s.late_services & ServiceId::Supervisor.bit(), 0, "the producer is named late");
+    }
     assert_eq!(
         h.restarts(ServiceId::Supervisor),
         0,
         "a hung process is alive: the launcher does not restart it (systemd's WatchdogSec would)"
     );
-    let late: Vec<_> = h.probe.log.inputs.iter().filter(|r| r.s.header.tick > last + 10).collect();
+    let inputs: Vec<_> = h.probe.log.inputs.iter().filter(|r| r.s.header.tick > last + 10).collect();
     assert!(
-        !late.is_empty() && late.iter().all(|r| inputs_neutral(&r.s)),
+        !inputs.is_empty() && inputs.iter().all(|r| inputs_neutral(&r.s)),
         "valve-io not neutral while the producer hangs"
     );
     Ok(())

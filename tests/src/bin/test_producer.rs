@@ -6,7 +6,9 @@
 //! Options (times from the first cycle):
 //! - `--crash-after-ms N`: abort (SIGABRT, a crash) after N ms.
 //! - `--hang-after-ms N`: stop publishing anything (outputs and heartbeats), stay alive.
-//! - `--stall-after-ms N --stall-ms M`: busy for M ms once (an overrunning step), then go on.
+//! - `--stall-after-ms N --stall-ms M`: one step blocks for M ms (a blocking call inside the
+//!   cycle), then go on. (It sleeps rather than spins: a 40 ms busy loop on a loaded 2-core
+//!   machine starves the other processes under normal scheduling, which would test the kernel.)
 //! - `--corrupt-at-ms N`: from N ms on, send one corrupt command per cycle, in this order:
 //!   a sequence gap (5 sequence numbers skipped, in an otherwise valid stream), a NaN spool
 //!   voltage, a spool voltage out of range, a wrong schema version; then valid commands again.
@@ -77,10 +79,7 @@ fn main() -> anyhow::Result<()> {
         }
         if !stalled && o.stall_after_ms.is_some_and(|n| ms >= n) {
             stalled = true;
-            let until = henre_runtime::clock::monotonic_ns() + o.stall_ms * 1_000_000;
-            while henre_runtime::clock::monotonic_ns() < until {
-                std::hint::spin_loop();
-            }
+            std::thread::sleep(std::time::Duration::from_millis(o.stall_ms));
         }
         let Some(s) = sensors.get(&tick) else {
             cycle.set_state(ServiceState::Syncing);
