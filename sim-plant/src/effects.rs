@@ -678,6 +678,14 @@ mod tests {
     }
 
     #[test]
+    fn docs_list_every_effect() {
+        let doc = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/../docs/plant.md")).unwrap();
+        for spec in REGISTRY.iter() {
+            assert!(doc.contains(&format!("`{}`", spec.name)), "docs/plant.md does not describe `{}`", spec.name);
+        }
+    }
+
+    #[test]
     fn spec_parsing() {
         let mut e = Effects::none();
         e.apply_spec("friction=coulomb_n:500;bv_extend_ns_m:1000, deadband").unwrap();

@@ -323,6 +323,8 @@ struct LinkageMemo {
     boom: std::cell::Cell<[f64; 3]>,
     stick: std::cell::Cell<[f64; 3]>,
     bucket: std::cell::Cell<[f64; 3]>,
+    /// θ4 → bucket pins in the stick frame: [θ4, G, GH unit, tip, centroid].
+    load_cell: std::cell::Cell<[f64; 9]>,
 }
 
 impl LinkageMemo {
@@ -332,6 +334,7 @@ impl LinkageMemo {
             boom: std::cell::Cell::new([f64::NAN; 3]),
             stick: std::cell::Cell::new([f64::NAN; 3]),
             bucket: std::cell::Cell::new([f64::NAN; 3]),
+            load_cell: std::cell::Cell::new([f64::NAN; 9]),
         }
     }
 }
@@ -1143,7 +1146,7 @@ impl Plant {
         if demand > q_pump {
             if self.p.priority_sharing {
                 let mut order = [0usize, 1, 2, 3];
-                order.sort_by(|a, b| p_in[*a].total_cmp(&p_in[*b]));
+                order.sort_unstable_by(|a, b| p_in[*a].total_cmp(&p_in[*b]));
                 let mut left = q_pump;
                 for &j in &order {
                     let take = q_in[j].min(left);
@@ -1577,30 +1580,41 @@ impl Plant {
     /// `[F_x, F_y, F_GH]`: the force of the bucket on the pin in the stick frame (x from O3
     /// towards O2, y = x turned clockwise) and the link force (tension > 0).
     fn load_cell(&self, q: &[f64; 4], w: &BucketWrench) -> Option<[f64; 3]> {
-        let pins = self.machine.bucket_pins(q)?;
-        let link = &self.machine.links[3];
-        let g = henre_machine::GRAVITY_M_S2;
-        let psi4 = q[1] + q[2] + q[3] + link.centroid_gamma_rad;
-        let (s4, c4) = psi4.sin_cos();
+        // Work in the stick frame (x from O3 towards O2, y = x turned clockwise): the bucket's
+        // pins, tip and centroid there depend on θ4 only (memoised); r–z vectors map with the
+        // reflection A = [[−c23, −s23], [−s23, c23]] (A⁻¹ = A), under which moments change sign.
+        let m = &self.memo;
+        let mut b = m.load_cell.get();
+        if b[0] != q[3] {
+            let pins = self.machine.bucket_linkage().pins(q[3])?;
+            let link = &self.machine.links[3];
+            let (gx, gy) = (pins.g[0], pins.g[1]);
+            let (hx, hy) = (pins.h[0] - gx, pins.h[1] - gy);
+            let n = hx.hypot(hy);
+            if !(n > 0.0) {
+                return None;
+            }
+            let (s4, c4) = q[3].sin_cos();
+            let (sg, cg) = (q[3] + link.centroid_gamma_rad).sin_cos();
+            let a4 = self.machine.dh.a4_m;
+            let l4 = link.centroid_l_m;
+            b = [q[3], gx, gy, hx / n, hy / n, -a4 * c4, a4 * s4, -l4 * cg, l4 * sg];
+            m.load_cell.set(b);
+        }
+        let [_, gx, gy, ux, uy, tx, ty, cx, cy] = b;
+        let (s23, c23) = (q[1] + q[2]).sin_cos();
+        let to_stick = |v: [f64; 2]| [-(v[0] * c23 + v[1] * s23), -v[0] * s23 + v[1] * c23];
+        let weight = self.machine.links[3].mass_kg * henre_machine::GRAVITY_M_S2;
+        let fg = to_stick([0.0, -weight]);
+        let fe = to_stick([w.f_r_n, w.f_z_n]);
         let cross = |a: [f64; 2], b: [f64; 2]| a[0] * b[1] - a[1] * b[0];
-        let sub = |a: [f64; 2], b: [f64; 2]| [a[0] - b[0], a[1] - b[1]];
-        let rc = [link.centroid_l_m * c4, link.centroid_l_m * s4];
-        let rg = sub(pins.g, pins.c3);
-        let rt = sub(pins.tip, pins.c3);
-        let f_grav = [0.0, -link.mass_kg * g];
-        let f_env = [w.f_r_n, w.f_z_n];
-        let d = cross(rg, pins.gh_unit);
+        let d = cross([gx, gy], [ux, uy]);
         if d.abs() < 1e-9 {
             return None;
         }
-        let f_gh = -(cross(rc, f_grav) + cross(rt, f_env) + w.tau_phi_nm) / d;
-        // reaction of the stick pin on the bucket, and its opposite: the bucket on the pin
-        let r = [-(f_gh * pins.gh_unit[0] + f_grav[0] + f_env[0]), -(f_gh * pins.gh_unit[1] + f_grav[1] + f_env[1])];
-        let (s23, c23) = (q[1] + q[2]).sin_cos();
-        let xs = [-c23, -s23];
-        let ys = [xs[1], -xs[0]];
-        let on_pin = [-r[0], -r[1]];
-        Some([on_pin[0] * xs[0] + on_pin[1] * xs[1], on_pin[0] * ys[0] + on_pin[1] * ys[1], f_gh])
+        let f_gh = (w.tau_phi_nm - cross([cx, cy], fg) - cross([tx, ty], fe)) / d;
+        // the bucket pushes on the pin with −(reaction) = link + weight + environment
+        Some([f_gh * ux + fg[0] + fe[0], f_gh * uy + fg[1] + fe[1], f_gh])
     }
 
     /// Kinetic energy of the arm (and the swing drive behind the backlash) (J).
