@@ -151,6 +151,15 @@ fn helper(name: &str) -> anyhow::Result<PathBuf> {
 
 impl Harness {
     pub fn start(tag: &str, spec: Spec) -> anyhow::Result<Self> {
+        Self::start_with(tag, spec, false)
+    }
+
+    /// Start with the recorder writing `<run dir>/run.mcap` (the spec must include the recorder).
+    pub fn start_recording(tag: &str, spec: Spec) -> anyhow::Result<Self> {
+        Self::start_with(tag, spec, true)
+    }
+
+    fn start_with(tag: &str, spec: Spec, record: bool) -> anyhow::Result<Self> {
         let serial = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
         let prefix = ScopedPrefix::new(tag);
         let dir = std::env::temp_dir().join(format!("henre-systest-{tag}-{}", std::process::id()));
@@ -175,7 +184,7 @@ impl Harness {
         }
         let opts = RunOptions {
             run_dir: dir.clone(),
-            record: None,
+            record: record.then(|| dir.join("run.mcap")),
             extra_args: spec.extra_args.clone(),
             programs,
             log_to_files: true,
@@ -230,6 +239,23 @@ impl Harness {
             anyhow::bail!("no motion within {timeout:?}: {}\nlogs: {}", self.system.status(), self.logs());
         }
         Ok(())
+    }
+
+    /// Supervise until the plant finished its ticks (lockstep), up to `timeout`.
+    pub fn wait_run_complete(&mut self, timeout: Duration) -> anyhow::Result<bool> {
+        let end = Instant::now() + timeout;
+        while Instant::now() < end {
+            self.step()?;
+            if self.system.launcher.run_complete() {
+                return Ok(true);
+            }
+        }
+        Ok(false)
+    }
+
+    /// The recording of this run, if the recorder was started.
+    pub fn recording(&self) -> Option<PathBuf> {
+        self.system.opts.record.clone()
     }
 
     /// Send `signal` to a service's process; returns its pid.

@@ -159,6 +159,29 @@ impl System {
         }
     }
 
+    /// After a lockstep run completed (the plant finished its `ticks`): wait, up to `timeout`,
+    /// until every other running service has sent the heartbeat of the last tick, i.e. has
+    /// finished its work for it, so that stopping them now loses nothing. Returns whether all
+    /// did.
+    pub fn wait_final_tick(&mut self, final_tick: u64, timeout: Duration) -> bool {
+        let end = Instant::now() + timeout;
+        loop {
+            let _ = self.launcher.poll();
+            let Some(b) = &mut self.board else { return false };
+            let _ = b.poll();
+            let pending = self.file.services().into_iter().filter(|s| *s != ServiceId::SimPlant).any(|s| {
+                self.launcher.pid(s.name()).is_some() && b.heartbeat(s).is_none_or(|h| h.header.tick < final_tick)
+            });
+            if !pending {
+                return true;
+            }
+            if Instant::now() >= end {
+                return false;
+            }
+            std::thread::sleep(Duration::from_millis(2));
+        }
+    }
+
     /// Current status text.
     pub fn status(&mut self) -> String {
         match &mut self.board {

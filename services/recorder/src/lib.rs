@@ -105,13 +105,13 @@ impl<W: Write + Seek> Recorder<W> {
             {
                 return;
             }
-            if self.last_tick.is_some_and(|t| h.tick > t) {
-                self.dropped += 1;
-                return;
-            }
             if let Recorded::PlantInputs(_) = r {
                 let c = h.tick.saturating_sub(2);
                 self.complete_tick = Some(self.complete_tick.map_or(c, |x| x.max(c)));
+            }
+            if self.last_tick.is_some_and(|t| h.tick > t) {
+                self.dropped += 1;
+                return;
             }
         }
         self.newest_stamp = self.newest_stamp.max(h.stamp_ns);
@@ -218,6 +218,21 @@ mod tests {
         assert!(back.iter().all(|r| r.header().source != ServiceId::Recorder as u32));
         let ticks: Vec<u64> = back.iter().map(|r| r.header().tick).collect();
         assert!(ticks.windows(2).all(|w| w[0] <= w[1]), "ordered by time");
+    }
+
+    #[test]
+    fn a_bounded_run_records_up_to_the_last_tick_minus_two() {
+        let w = LogWriter::new(std::io::Cursor::new(Vec::new()), Compression::None).expect("writer");
+        let mut rec = Recorder::new(w, true, 1_000_000, 0, 10, 200);
+        for k in 1..=10u64 {
+            rec.offer(Recorded::PlantInputs(PlantInputs {
+                header: hdr(ServiceId::ValveIo, k, k),
+                ..Default::default()
+            }));
+        }
+        let (bytes, n) = rec.finish().expect("finish");
+        assert_eq!(n, 8, "ticks 1..=8");
+        assert_eq!(henre_runlog::mcap::read_bytes(&bytes.into_inner()).expect("reads").len(), 8);
     }
 
     #[test]
