@@ -8,25 +8,46 @@
 //! - `reduced/boom-sine`: the reduced plant (V-HEnRE) on the boom sine scenario.
 //! - `hifi/boom-sine`: the hifi plant (every effect, 10 sub-steps/ms) on the same scenario.
 //! - `hifi_substeps_5/boom-sine`: the hifi plant at 5 sub-steps/ms.
+//! - `reduced/dig-soil`, `hifi/dig-soil`: boom down into the soil crate's model (environment
+//!   called every tick / every sub-step), from a pose 15 cm above the ground.
 //!
 //! Real-time factor = 1 s / (time per iteration).
 
 use std::hint::black_box;
 
-use criterion::{Criterion, criterion_group, criterion_main};
-use henre_machine::{ControlPoint, Machine};
+use criterion::{BenchmarkGroup, Criterion, criterion_group, criterion_main, measurement::WallTime};
+use henre_machine::{ControlPoint, Machine, TaskPose};
 use henre_shared_types::PlantInputs;
-use henre_sim_plant::scenario;
-use henre_sim_plant::{Fidelity, NoEnvironment, Plant, PlantConfig};
+use henre_sim_plant::{Environment, Fidelity, NoEnvironment, Plant, PlantConfig, scenario};
 
-fn inputs(machine: &Machine) -> Vec<PlantInputs> {
-    let s = scenario::lookup("boom-sine", machine).expect("registered scenario");
-    (0..1000).map(|k| s.at(k as f64 * 1e-3)).collect()
+fn bench_plant(
+    g: &mut BenchmarkGroup<'_, WallTime>,
+    name: &str,
+    machine: &Machine,
+    cfg: &PlantConfig,
+    inputs: &[PlantInputs],
+    make_env: &dyn Fn() -> Box<dyn Environment>,
+) {
+    let mut plant = Plant::new(cfg, machine, 7).expect("valid config");
+    let start = plant.state();
+    g.bench_function(name, |b| {
+        b.iter(|| {
+            plant.set_state(&start);
+            let mut env = make_env();
+            let mut acc = 0.0;
+            for i in inputs {
+                let (s, _) = plant.step(black_box(i), true, env.as_mut());
+                acc += s.position[1];
+            }
+            black_box(acc)
+        })
+    });
 }
 
 fn bench(c: &mut Criterion) {
     let machine = Machine::jd47();
-    let inputs = inputs(&machine);
+    let sine = scenario::lookup("boom-sine", &machine).expect("registered scenario");
+    let inputs: Vec<PlantInputs> = (0..1000).map(|k| sine.at(k as f64 * 1e-3)).collect();
     let mut g = c.benchmark_group("plant_1s");
     g.sample_size(20);
 
@@ -44,27 +65,31 @@ fn bench(c: &mut Criterion) {
         })
     });
 
-    let mut run = |name: &str, cfg: PlantConfig| {
-        let mut plant = Plant::new(&cfg, &machine, 7).expect("valid config");
-        let start = plant.state();
-        g.bench_function(name, |b| {
-            b.iter(|| {
-                plant.set_state(&start);
-                let mut env = NoEnvironment;
-                let mut acc = 0.0;
-                for i in &inputs {
-                    let (s, _) = plant.step(black_box(i), true, &mut env);
-                    acc += s.position[1];
-                }
-                black_box(acc)
-            })
-        });
-    };
-    run("reduced/boom-sine", PlantConfig::with_fidelity(Fidelity::Reduced));
-    run("hifi/boom-sine", PlantConfig::with_fidelity(Fidelity::Hifi));
+    let free = || Box::new(NoEnvironment) as Box<dyn Environment>;
+    bench_plant(&mut g, "reduced/boom-sine", &machine, &PlantConfig::with_fidelity(Fidelity::Reduced), &inputs, &free);
+    bench_plant(&mut g, "hifi/boom-sine", &machine, &PlantConfig::with_fidelity(Fidelity::Hifi), &inputs, &free);
     let mut five = PlantConfig::with_fidelity(Fidelity::Hifi);
     five.integration.substeps = 5;
-    run("hifi_substeps_5/boom-sine", five);
+    bench_plant(&mut g, "hifi_substeps_5/boom-sine", &machine, &five, &inputs, &free);
+
+    let pose = TaskPose::new(0.0, 2.0, -0.2, 1.9);
+    let start = machine.actuators_from_joints(&machine.inverse(&pose, ControlPoint::Distal).expect("reachable"));
+    let dig: Vec<PlantInputs> = (0..1000)
+        .map(|_| PlantInputs {
+            spool_voltage: [6.0, 7.5, 6.0, 6.0],
+            relief_voltage: 8.0,
+            pump_speed: 1.0,
+            enable: 1,
+            ..PlantInputs::default()
+        })
+        .collect();
+    let soil = henre_soil::Soil::new(&henre_soil::SoilConfig::default()).expect("default soil");
+    let in_soil = || Box::new(soil.clone()) as Box<dyn Environment>;
+    for fid in [Fidelity::Reduced, Fidelity::Hifi] {
+        let mut cfg = PlantConfig::with_fidelity(fid);
+        cfg.initial.actuators = Some(start);
+        bench_plant(&mut g, &format!("{}/dig-soil", fid.name()), &machine, &cfg, &dig, &in_soil);
+    }
     g.finish();
 }
 
