@@ -376,6 +376,86 @@ pub fn read_file(path: &Path) -> Result<Vec<Recorded>, McapLogError> {
     read_bytes(&bytes)
 }
 
+/// What [`export_csv`] wrote.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct ExportSummary {
+    /// Rows written (ticks with a sensor frame).
+    pub rows: u64,
+    pub first_tick: u64,
+    pub last_tick: u64,
+    /// Ticks between the first and last row without a sensor frame (skipped).
+    pub missing_ticks: u64,
+}
+
+/// Join a recording by tick into the documented CSV run log ([`crate::csv`]), the convention of
+/// the batch runner: row k holds what the plant measured at tick k (the sensor frame valve-io
+/// published, else the plant's own) and the truth of tick k, with the inputs the plant applied
+/// to get there — valve-io's plant inputs of tick k − 1 — and the valve command, cylinder
+/// reference and task reference (the operator's `task_position`) of tick k − 1. Fields of
+/// topics absent from the recording take their column's documented default (NaN; neutral for
+/// the spool voltages). `time_s` = (k − first tick) × `period_s`.
+pub fn export_csv(recs: &[Recorded], out: &Path, period_s: f64) -> Result<ExportSummary, McapLogError> {
+    use crate::csv::{CsvLogWriter, Group, LogRecord};
+    #[derive(Default, Clone, Copy)]
+    struct Tick {
+        inputs: Option<st::PlantInputs>,
+        sensors: Option<st::SensorFrame>,
+        plant: Option<st::SensorFrame>,
+        valve: Option<st::ValveCommand>,
+        cylinder: Option<st::CylinderCommand>,
+        haptic: Option<st::HapticCommand>,
+        truth: Option<st::PlantTruth>,
+    }
+    let mut ticks: BTreeMap<u64, Tick> = BTreeMap::new();
+    for r in recs {
+        let t = ticks.entry(r.header().tick).or_default();
+        match r {
+            Recorded::PlantInputs(s) => t.inputs = Some(*s),
+            Recorded::SensorFrame(s) => t.sensors = Some(*s),
+            Recorded::PlantSensors(s) => t.plant = Some(*s),
+            Recorded::ValveCommand(s) => t.valve = Some(*s),
+            Recorded::CylinderCommand(s) => t.cylinder = Some(*s),
+            Recorded::HapticCommand(s) => t.haptic = Some(*s),
+            Recorded::PlantTruth(s) => t.truth = Some(*s),
+            _ => {}
+        }
+    }
+    let io = |e: crate::csv::RunLogError| McapLogError::Io {
+        path: out.display().to_string(),
+        source: std::io::Error::other(e.to_string()),
+    };
+    let mut w = CsvLogWriter::create(out, &[Group::Supervisor, Group::Reference, Group::TaskReference, Group::Truth])
+        .map_err(io)?;
+    let nan = LogRecord::nan();
+    let mut summary = ExportSummary::default();
+    let mut first = None;
+    let mut prev_tick = None;
+    for (&k, t) in &ticks {
+        let Some(sensors) = t.sensors.or(t.plant) else { continue };
+        let k0 = *first.get_or_insert(k);
+        if let Some(p) = prev_tick {
+            summary.missing_ticks += k - p - 1;
+        }
+        prev_tick = Some(k);
+        let prev = k.checked_sub(1).and_then(|p| ticks.get(&p)).copied().unwrap_or_default();
+        let record = LogRecord {
+            time_s: (k - k0) as f64 * period_s,
+            inputs: prev.inputs.unwrap_or(nan.inputs),
+            sensors,
+            valve: prev.valve.unwrap_or(nan.valve),
+            reference: prev.cylinder.unwrap_or(nan.reference),
+            task_reference: prev.haptic.map_or(nan.task_reference, |h| h.task_position),
+            truth: t.truth.unwrap_or(nan.truth),
+        };
+        w.write(&record).map_err(io)?;
+        summary.rows += 1;
+        summary.first_tick = k0;
+        summary.last_tick = k;
+    }
+    w.flush().map_err(io)?;
+    Ok(summary)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -473,6 +553,47 @@ mod tests {
         let v: Value = serde_json::from_str(&text).expect("valid JSON");
         assert_eq!(v["spool_voltage"][0], 6.0);
         assert_eq!(v["header"]["seq"], 2);
+    }
+
+    #[test]
+    fn export_joins_by_tick_with_the_applied_inputs_of_the_previous_tick() {
+        let h = |s: ServiceId, tick: u64| SampleHeader {
+            seq: tick,
+            tick,
+            stamp_ns: tick * 1_000_000,
+            ..SampleHeader::new(s)
+        };
+        let mut recs = Vec::new();
+        for k in 1..=5u64 {
+            let mut f = st::SensorFrame {
+                header: h(ServiceId::ValveIo, k),
+                valid: sensor_bits::POSITION,
+                ..Default::default()
+            };
+            f.position[1] = k as f64;
+            recs.push(Recorded::SensorFrame(f));
+            let mut p =
+                st::PlantInputs { header: h(ServiceId::ValveIo, k), enable: 1, pump_speed: 1.0, ..Default::default() };
+            p.spool_voltage = [6.0 + k as f64 * 0.1; 4];
+            recs.push(Recorded::PlantInputs(p));
+        }
+        let dir = std::env::temp_dir().join(format!("henre-export-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).expect("dir");
+        let out = dir.join("log.csv");
+        let s = export_csv(&recs, &out, 0.001).expect("export");
+        assert_eq!((s.rows, s.first_tick, s.last_tick, s.missing_ticks), (5, 1, 5, 0));
+        let log = crate::csv::read_log(&out).expect("the export reads back as a run log");
+        assert_eq!(log.records.len(), 5);
+        let r = &log.records[2];
+        assert!((r.time_s - 0.002).abs() < 1e-12);
+        assert_eq!(r.sensors.position[1], 3.0, "sensors of tick 3");
+        assert!((r.inputs.spool_voltage[0] - 6.2).abs() < 1e-12, "inputs of tick 2 applied at tick 3");
+        assert_eq!(
+            log.records[0].inputs.spool_voltage[0], 6.0,
+            "before the first tick: the documented default (neutral)"
+        );
+        assert!(log.records[0].valve.gamma.is_nan());
+        let _ = std::fs::remove_dir_all(&dir);
     }
 
     #[test]
