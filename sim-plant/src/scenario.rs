@@ -201,7 +201,8 @@ pub fn lookup(name: &str, machine: &Machine) -> Option<Schedule> {
 }
 
 /// SPEC §5 identification run for one section: from mid stroke, at three spool openings
-/// (35 %, 60 %, 90 % of travel), move +¼ of the range, −½, +¼ (back to the middle), each at
+/// (35 %, 60 %, 90 % of travel), move +0.15 of the range, −0.3, +0.15 (back to the middle on the
+/// nominal flows; open loop, so a real flow gain makes it drift a little), each at
 /// constant voltage, with 0.5 s pauses; durations from the nominal compensated flow.
 fn ident(machine: &Machine, section: usize) -> Schedule {
     let v = machine.valves[section];
@@ -229,7 +230,7 @@ fn ident(machine: &Machine, section: usize) -> Schedule {
         let q = v.nominal_flow(x);
         for (sign, frac) in [(1.0, 0.25), (-1.0, 0.5), (1.0, 0.25)] {
             let speed = q / if sign > 0.0 { area_ext } else { area_ret };
-            let dur = (frac * 0.8 * range / speed).clamp(0.3, 8.0);
+            let dur = (frac * 0.6 * range / speed).clamp(0.3, 8.0);
             segs.push((t, v.voltage_from_spool(sign * x)));
             t += dur;
             segs.push((t, N));

@@ -286,3 +286,45 @@ fn load_cells_balance_the_bucket() {
     let link = [f_gh * pins.gh_unit[0], f_gh * pins.gh_unit[1] - w];
     assert!((pin - link[0].hypot(link[1])).abs() < 1e-6 * pin.max(1.0), "pin {pin}");
 }
+
+/// Every registered scenario runs on both levels without a fault or a numerical reset, and the
+/// identification runs move their joint back and forth without reaching a stop.
+#[test]
+fn every_scenario_runs_on_both_levels() {
+    let m = machine();
+    for spec in henre_sim_plant::scenario::SCENARIOS {
+        let sched = henre_sim_plant::scenario::lookup(spec.name, &m).unwrap();
+        for fid in [Fidelity::Reduced, Fidelity::Hifi] {
+            let mut p = Plant::new(&PlantConfig::with_fidelity(fid), &m, 1).unwrap();
+            let (lo, hi) = m.joint_stops();
+            let mut env = NoEnvironment;
+            let n = (sched.duration_s * 1000.0) as usize;
+            let mut at_stop = false;
+            for k in 0..n {
+                let (s, t) = p.step(&sched.at(k as f64 * 1e-3), true, &mut env);
+                assert!(s.validate_values(), "{} {fid:?}: non-finite output at {k}", spec.name);
+                for j in 0..4 {
+                    at_stop |= t.joint_position[j] <= lo[j] + 1e-6 || t.joint_position[j] >= hi[j] - 1e-6;
+                }
+            }
+            let f = p.faults();
+            assert_eq!((f.invalid_input_ticks, f.pves_faults, f.numeric_resets), (0, 0, 0), "{} {fid:?}", spec.name);
+            if spec.name.starts_with("ident-") {
+                assert!(!at_stop, "{} {fid:?} reached a stop", spec.name);
+            }
+        }
+    }
+}
+
+trait Finite {
+    fn validate_values(&self) -> bool;
+}
+
+impl Finite for henre_shared_types::SensorFrame {
+    fn validate_values(&self) -> bool {
+        let mut s = *self;
+        s.header.seq = 1;
+        s.header.schema_version = henre_shared_types::SCHEMA_VERSION;
+        s.validate().is_ok()
+    }
+}
