@@ -18,6 +18,10 @@
 //!
 //! The model and its step sizes are described in `docs/plant.md`.
 
+// `!(a > b)` is deliberate throughout: a NaN takes the safe branch. Index loops over the
+// fixed arrays of four mirror the thesis's per-joint equations.
+#![allow(clippy::neg_cmp_op_on_partial_ord, clippy::needless_range_loop)]
+
 pub mod config;
 pub mod dynamics;
 pub mod effects;

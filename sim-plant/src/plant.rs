@@ -795,16 +795,21 @@ impl Plant {
     /// Regulated pressure of the main regulator before its lag, with the relief's bypass
     /// dependence applied to `relief_flow`.
     fn regulator_target(&self, p_ls: f64, relief_v: f64, relief_flow: f64) -> f64 {
+        let setting = self.regulator_setting(p_ls, relief_v);
+        match self.p.relief_dep {
+            Some((d, _)) => d.pressure(setting, relief_flow),
+            None => setting,
+        }
+    }
+
+    /// The main regulator's setting (ample bypass), capped by the PVG's internal relief.
+    fn regulator_setting(&self, p_ls: f64, relief_v: f64) -> f64 {
         let setting = match self.p.regulator {
             Regulator::LoadSensing => p_ls + self.p.margin,
             Regulator::ConstantRelief => self.p.constant_relief,
             Regulator::ElectroProportional => crate::config::relief_curve_eval(&self.p.relief_curve, relief_v),
         };
-        let setting = setting.min(self.p.p_max);
-        match self.p.relief_dep {
-            Some((d, _)) => d.pressure(setting, relief_flow),
-            None => setting,
-        }
+        setting.min(self.p.p_max)
     }
 
     fn pilot_target(&self, p_s: f64) -> f64 {
@@ -1244,7 +1249,8 @@ impl Plant {
             // without bypass the pump still pushes into the lowest receiving port
             let lowest = (0..4).filter(|&j| q_in[j] > 0.0).map(|j| p_in[j]).fold(f64::INFINITY, f64::min);
             if lowest.is_finite() && bypass <= 0.0 {
-                target = target.max(lowest + self.p.margin);
+                let cap = self.regulator_setting(self.state.load_sense_pressure_pa, relief_v);
+                target = target.max((lowest + self.p.margin).min(cap));
             }
         }
         self.state.supply_pressure_pa += dt / (self.p.tau_ps + dt) * (target - self.state.supply_pressure_pa);
@@ -1315,6 +1321,12 @@ impl Plant {
                 dq_r[j] -= cp + self.p.leak_spool;
                 self.internals.actuator_flow_m3s[j] = 0.0;
                 if k_m <= 0.0 {
+                    // spool in the dead band: the section's LS port is drained, its
+                    // compensator closes
+                    if let Some(c) = self.p.comp {
+                        let a = &mut self.state.compensator_opening[j];
+                        *a += h / (c.tau_s + h) * (c.min_opening - *a);
+                    }
                     continue;
                 }
                 let (p_in, p_out) = if xf > 0.0 { (pc, pr) } else { (pr, pc) };

@@ -1,5 +1,6 @@
 //! One test per effect: switched on alone over the reduced model, it changes the response the
 //! way its physics says (and the reduced model does not show it).
+#![allow(clippy::needless_range_loop)]
 
 mod common;
 
@@ -189,7 +190,7 @@ fn oil_compliance_delays_motion_until_pressure_builds_and_rings_after_a_stop() {
 
 #[test]
 fn leakage_makes_a_loaded_cylinder_drift() {
-    let hold = |t: f64| inputs([N; 4], 7.0);
+    let hold = |_t: f64| inputs([N; 4], 7.0);
     let r = run(&mut reduced(), 5.0, hold);
     let e = run(&mut alone("leakage"), 5.0, hold);
     let d = |ticks: &[Tick]| ticks.last().unwrap().actuators[1] - ticks[0].actuators[1];

@@ -1,5 +1,6 @@
 //! The plant's contract: enable semantics, bad input, determinism, state snapshots,
 //! re-initialisation from measurements, stall, the batch runner and step-size convergence.
+#![allow(clippy::needless_range_loop)]
 
 mod common;
 
@@ -200,12 +201,7 @@ fn gravity_matches_the_machine_crate() {
     let p = Plant::new(&PlantConfig::default(), &m, 1).unwrap();
     let q = p.state().joints;
     let g = m.gravity_torques(&q);
-    // the plant at rest holds the arm: port torques balance G (reduced and hifi alike)
-    let st = p.state();
-    for j in 1..4 {
-        assert!(g[j].abs() > 10.0);
-        let _ = st;
-    }
+    assert!(g[1..].iter().all(|t| t.abs() > 10.0), "the arm is loaded at rest: {g:?}");
     // the dynamics module agrees with Eq. B.43–B.46 as coded in henre-machine
     let arm = henre_sim_plant::dynamics::ArmParams::new(
         [m.dh.a1_m, m.dh.a2_m, m.dh.a3_m, m.dh.a4_m],
