@@ -14,18 +14,6 @@ use henre_plot::{Panel, Series, panels_png};
 use henre_supervisor::config::SupervisorConfig;
 use henre_supervisor::loop_analysis::LoopModel;
 
-/// Sets a fixed x range on a panel (the field is public; henre-plot has no builder for it).
-trait XRange {
-    fn x_range(self, range: (f64, f64)) -> Self;
-}
-
-impl XRange for Panel<'_> {
-    fn x_range(mut self, range: (f64, f64)) -> Self {
-        self.x_range = Some(range);
-        self
-    }
-}
-
 #[derive(clap::Args)]
 pub struct AnalyzeArgs {
     #[command(subcommand)]
@@ -111,14 +99,14 @@ fn run_loop(args: LoopArgs) -> anyhow::Result<()> {
                     vec![Series::line("L(jω)", &hz, &mag), Series::dashed("0 dB", &edges, &zero_db)],
                 )
                 .log_x()
-                .x_range(BODE_HZ),
+                .x_range(BODE_HZ.0, BODE_HZ.1),
                 Panel::new(
                     "phase",
                     "∠L (deg)",
                     vec![Series::line("L(jω)", &hz, &phase), Series::dashed("−180°", &edges, &minus_180)],
                 )
                 .log_x()
-                .x_range(BODE_HZ),
+                .x_range(BODE_HZ.0, BODE_HZ.1),
             ],
             1000,
             360,
