@@ -816,6 +816,29 @@ mod tests {
         }
     }
 
+    proptest::proptest! {
+        /// Any values (NaN, infinities, subnormals, extremes) in any column read back
+        /// bit-exactly (NaN as NaN), in any row count.
+        #[test]
+        fn any_values_round_trip(values in proptest::collection::vec(proptest::num::f64::ANY, COLUMNS.len()), ints in proptest::collection::vec(0u32..=u32::MAX, COLUMNS.len())) {
+            let mut rec = LogRecord::nan();
+            for (i, c) in COLUMNS.iter().enumerate() {
+                match c.kind {
+                    Kind::Real => (c.set)(&mut rec, values[i]),
+                    Kind::Integer => (c.set)(&mut rec, f64::from(ints[i])),
+                }
+            }
+            rec.time_s = values[0].abs().min(1e300);
+            if !rec.time_s.is_finite() { rec.time_s = 1.0; }
+            let mut w = CsvLogWriter::new(Vec::new(), &Group::ALL).unwrap();
+            w.write(&rec).unwrap();
+            let bytes = w.into_inner().unwrap();
+            let back = read_log_from(&bytes[..]).unwrap();
+            proptest::prop_assert_eq!(back.records.len(), 1);
+            same_on(&rec, &back.records[0], &Group::ALL).map_err(proptest::test_runner::TestCaseError::fail)?;
+        }
+    }
+
     #[test]
     fn docs_list_every_column() {
         let doc = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/../docs/runlog.md")).unwrap();

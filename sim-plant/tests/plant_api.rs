@@ -324,3 +324,14 @@ impl Finite for henre_shared_types::SensorFrame {
         s.validate().is_ok()
     }
 }
+
+/// A plant (and a schedule) can move to another thread, e.g. one per fit window.
+#[test]
+fn plant_and_schedule_are_send() {
+    fn send<T: Send>() {}
+    fn sync<T: Sync>() {}
+    send::<Plant>();
+    send::<henre_sim_plant::PlantState>();
+    send::<henre_sim_plant::scenario::Schedule>();
+    sync::<henre_sim_plant::scenario::Schedule>();
+}
