@@ -200,35 +200,11 @@ impl ClosedLoop {
         command: &mut dyn FnMut(f64, &SensorFrame, &HapticFeedback) -> SourceCommand,
         env: &mut dyn Environment,
     ) -> &TickSamples {
-        self.tick += 1;
-        let k = self.tick;
-        let now = k * PERIOD_NS;
-        let t = k as f64 * PERIOD_S;
-        // 1 — plant, with the inputs and the verdict of tick k−1
-        let applied = self.next_inputs;
-        let powered = self.relay.step(applied.enable == 1, self.last_safety.as_ref());
-        let (mut frame, mut truth) = self.plant.step(&applied, powered, env);
-        frame.enable_line = u32::from(powered);
-        truth.valves_powered = u32::from(powered);
-        self.st_plant.stamp(&mut frame.header, k, now, 0);
-        truth.header = frame.header;
-        // 2 — valve-io re-publishes the checked frame
-        let plant_stamp = frame.header.stamp_ns;
-        let sensors = match self.gate.sensors(Some(frame)) {
-            Some(mut f) => {
-                self.st_sensors.stamp(&mut f.header, k, now, plant_stamp);
-                Some(f)
-            }
-            None => None,
-        };
-        // 3 — watchdog verdict of this tick (released)
-        let mut safety = SafetyState { hold: 0, enable_line: 1, ..SafetyState::default() };
-        self.st_watchdog.stamp(&mut safety.header, k, now, 0);
+        let (mut samples, sensors, safety) = self.sense(env);
+        let (k, now, t) = (samples.tick, samples.tick * PERIOD_NS, samples.time_s);
         // 4–6 — source, planner, supervisor (a dropped frame: nothing new for them this tick)
-        let mut samples = TickSamples { tick: k, time_s: t, applied, truth, ..TickSamples::default() };
         let valve = match sensors {
             Some(f) => {
-                samples.sensors = f;
                 let origin = f.header.stamp_ns;
                 let (cyl, fb) = match command(t, &f, &self.feedback) {
                     SourceCommand::Task(mut h) => {
@@ -254,6 +230,62 @@ impl ClosedLoop {
             }
             None => None,
         };
+        self.actuate(samples, valve, safety)
+    }
+
+    /// One tick where `command` stands in for the supervisor (calibration runs): it gets the
+    /// checked sensor frame and returns the valve command, which goes through the same gate.
+    pub fn step_valve(
+        &mut self,
+        command: &mut dyn FnMut(f64, &SensorFrame) -> ValveCommand,
+        env: &mut dyn Environment,
+    ) -> &TickSamples {
+        let (samples, sensors, safety) = self.sense(env);
+        let (k, now, t) = (samples.tick, samples.tick * PERIOD_NS, samples.time_s);
+        let valve = sensors.map(|f| {
+            let mut v = command(t, &f);
+            self.st_valve.stamp(&mut v.header, k, now, f.header.stamp_ns);
+            v
+        });
+        self.actuate(samples, valve, safety)
+    }
+
+    /// Steps 1–3: the plant, valve-io's sensor check, the watchdog verdict.
+    fn sense(&mut self, env: &mut dyn Environment) -> (TickSamples, Option<SensorFrame>, SafetyState) {
+        self.tick += 1;
+        let k = self.tick;
+        let now = k * PERIOD_NS;
+        let t = k as f64 * PERIOD_S;
+        // 1 — plant, with the inputs and the verdict of tick k−1
+        let applied = self.next_inputs;
+        let powered = self.relay.step(applied.enable == 1, self.last_safety.as_ref());
+        let (mut frame, mut truth) = self.plant.step(&applied, powered, env);
+        frame.enable_line = u32::from(powered);
+        truth.valves_powered = u32::from(powered);
+        self.st_plant.stamp(&mut frame.header, k, now, 0);
+        truth.header = frame.header;
+        // 2 — valve-io re-publishes the checked frame
+        let plant_stamp = frame.header.stamp_ns;
+        let sensors = match self.gate.sensors(Some(frame)) {
+            Some(mut f) => {
+                self.st_sensors.stamp(&mut f.header, k, now, plant_stamp);
+                Some(f)
+            }
+            None => None,
+        };
+        // 3 — watchdog verdict of this tick (released)
+        let mut safety = SafetyState { hold: 0, enable_line: 1, ..SafetyState::default() };
+        self.st_watchdog.stamp(&mut safety.header, k, now, 0);
+        let mut samples = TickSamples { tick: k, time_s: t, applied, truth, ..TickSamples::default() };
+        if let Some(f) = sensors {
+            samples.sensors = f;
+        }
+        (samples, sensors, safety)
+    }
+
+    /// Step 7: the gate and the inputs for the next tick.
+    fn actuate(&mut self, mut samples: TickSamples, valve: Option<ValveCommand>, safety: SafetyState) -> &TickSamples {
+        let (k, now) = (samples.tick, samples.tick * PERIOD_NS);
         // 7 — the gate
         if let Some(v) = valve.as_ref() {
             self.gate.offer(v);

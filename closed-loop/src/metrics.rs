@@ -119,22 +119,26 @@ pub struct Metrics {
     /// Fraction of the ticks after settle with γ < 1.
     pub gamma_active_fraction: f64,
     /// Largest angle between the achieved and the commanded (J · v*_dc) r–z velocity while
-    /// γ < 1 and both exceed 1 cm/s (rad); NaN if never; the same against the source's v_h.
+    /// γ < 1, both exceed 1 cm/s and the commanded direction has been steady (within 5°) for
+    /// [`DIRECTION_STEADY_S`] (rad); NaN if never; the same against the source's v_h.
     pub max_direction_error_rad: f64,
     pub max_direction_error_vs_reference_rad: f64,
     pub direction_samples: u64,
     /// P_s spectrum after settle: the peak between 1 and 20 Hz.
     pub ps_peak: SpectralPeak,
     /// Spool command sign changes (outside the nominal dead band) per actuator while the
-    /// reference is at rest (after 0.3 s into each rest), and the largest |y_d − y| then (m).
+    /// reference is at rest (after REST_SETTLE_S into each rest), and the largest |y_d − y| then (m).
     pub rest_spool_sign_changes: [u64; 4],
     pub rest_max_abs_error: [f64; 4],
     pub rest_seconds: f64,
     pub faults: LoopFaults,
 }
 
+/// The commanded direction must have been steady this long for a direction sample (s).
+pub const DIRECTION_STEADY_S: f64 = 0.2;
+
 /// Time into a rest period before the at-rest metrics count (s).
-pub const REST_SETTLE_S: f64 = 0.3;
+pub const REST_SETTLE_S: f64 = 1.0;
 
 /// Compute the metrics of a sample series. `dead_band_m` per section: a spool command inside
 /// it is "closed" (no sign).
@@ -165,7 +169,9 @@ pub fn compute(samples: &[Sample], settle_s: f64, dead_band_m: [f64; 4], dt: f64
     let mut ps_series = Vec::with_capacity(samples.len());
     let mut last_sign = [0i8; 4];
     let mut rest_since: Option<f64> = None;
-    for s in samples {
+    let ang = |a: [f64; 2], b: [f64; 2]| (a[0] * b[1] - a[1] * b[0]).atan2(a[0] * b[0] + a[1] * b[1]).abs();
+    let steady_ticks = (DIRECTION_STEADY_S / dt).round() as usize;
+    for (idx, s) in samples.iter().enumerate() {
         m.min_ps_whole_run_pa = m.min_ps_whole_run_pa.min(s.p_s);
         // rest metrics
         if s.at_rest {
@@ -226,15 +232,35 @@ pub fn compute(samples: &[Sample], settle_s: f64, dead_band_m: [f64; 4], dt: f64
                 n_y[i] += 1;
             }
         }
-        if s.gamma < 1.0 {
-            let ach = s.v_ach_rz[0].hypot(s.v_ach_rz[1]);
-            let cmd = s.v_cmd_rz[0].hypot(s.v_cmd_rz[1]);
+        // the commanded direction must have been steady (within 5°) for DIRECTION_STEADY_S:
+        // the valves need that long to turn the motion (spool dynamics, dead band)
+        let steady = idx >= steady_ticks && {
+            let past = samples[idx - steady_ticks].v_cmd_rz;
+            past[0].hypot(past[1]) > 0.01 && ang(past, s.v_cmd_rz) < 5f64.to_radians()
+        };
+        if s.gamma < 1.0 && steady {
+            // directions of the motion over the last DIRECTION_STEADY_S (mean velocities), so
+            // that the ripple of a slow cylinder does not count as a change of direction
+            let window = &samples[idx + 1 - steady_ticks..=idx];
+            let mean = |f: &dyn Fn(&Sample) -> [f64; 2]| {
+                let mut a = [0.0; 2];
+                for w in window {
+                    let v = f(w);
+                    a[0] += v[0] / steady_ticks as f64;
+                    a[1] += v[1] / steady_ticks as f64;
+                }
+                a
+            };
+            let v_ach = mean(&|w| w.v_ach_rz);
+            let v_cmd = mean(&|w| w.v_cmd_rz);
+            let v_ref = mean(&|w| w.v_ref_rz);
+            let ach = v_ach[0].hypot(v_ach[1]);
+            let cmd = v_cmd[0].hypot(v_cmd[1]);
             if ach > 0.01 && cmd > 0.01 {
-                let ang = |a: [f64; 2], b: [f64; 2]| (a[0] * b[1] - a[1] * b[0]).atan2(a[0] * b[0] + a[1] * b[1]).abs();
-                m.max_direction_error_rad = nanmax(m.max_direction_error_rad, ang(s.v_ach_rz, s.v_cmd_rz));
-                if s.v_ref_rz[0].hypot(s.v_ref_rz[1]) > 0.01 {
+                m.max_direction_error_rad = nanmax(m.max_direction_error_rad, ang(v_ach, v_cmd));
+                if v_ref[0].hypot(v_ref[1]) > 0.01 {
                     m.max_direction_error_vs_reference_rad =
-                        nanmax(m.max_direction_error_vs_reference_rad, ang(s.v_ach_rz, s.v_ref_rz));
+                        nanmax(m.max_direction_error_vs_reference_rad, ang(v_ach, v_ref));
                 }
                 m.direction_samples += 1;
             }
@@ -278,13 +304,25 @@ mod tests {
     fn rest_sign_changes_ignore_the_dead_band() {
         let mk = |t: f64, x: f64| Sample { t, spool_cmd: [0.0, x, 0.0, 0.0], at_rest: true, ..Sample::default() };
         let mut s = vec![];
-        // before REST_SETTLE_S nothing counts; then +, 0, −, +, 0, + → 2 changes
+        // before REST_SETTLE_S (1 s) nothing counts; then +, 0, −, +, 0, + → 2 changes
         let xs = [1e-3, -1e-3, 1e-3, 2e-3, 0.0, -2e-3, 2e-3, 0.0, 2e-3];
         for (k, x) in xs.iter().enumerate() {
-            let t = if k < 3 { 0.1 * k as f64 } else { 0.4 + 0.01 * k as f64 };
+            let t = if k < 3 { 0.3 * k as f64 } else { 1.1 + 0.01 * k as f64 };
             s.push(mk(t, *x));
         }
         let m = compute(&s, 0.0, [0.8e-3; 4], 0.01);
         assert_eq!(m.rest_spool_sign_changes, [0, 2, 0, 0]);
     }
+}
+
+/// Mean error y_d − y of `actuator` over [t0, t1] (s) and the mean desired velocity there:
+/// the steady ramp error of Fig. 4.33 (Eq. 4.52 for P-only control: e = Δ v / ((1 + Δ) K_p)).
+pub fn mean_error(samples: &[Sample], actuator: usize, t0: f64, t1: f64) -> Option<(f64, f64)> {
+    let (mut n, mut e, mut v) = (0u64, 0.0, 0.0);
+    for s in samples.iter().filter(|s| s.t >= t0 && s.t <= t1) {
+        e += s.y_d[actuator] - s.y[actuator];
+        v += s.v_d[actuator];
+        n += 1;
+    }
+    (n > 0).then(|| (e / n as f64, v / n as f64))
 }

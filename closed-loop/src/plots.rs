@@ -58,8 +58,7 @@ pub fn draw(fig: Figure, path: &Path, title: &str, samples: &[Sample]) -> Result
             let dphi = series(samples, every, |s| henre_machine::wrap_angle(s.x_ref[3] - s.x_meas[3]).to_degrees());
             let dr = series(samples, every, |s| (s.x_ref[1] - s.x_meas[1]) * 100.0);
             let dz = series(samples, every, |s| (s.x_ref[2] - s.x_meas[2]) * 100.0);
-            let dy: Vec<Vec<f64>> =
-                (1..4).map(|i| series(samples, every, |s| (s.y_d[i] - s.y[i]) * 100.0)).collect();
+            let dy: Vec<Vec<f64>> = (1..4).map(|i| series(samples, every, |s| (s.y_d[i] - s.y[i]) * 100.0)).collect();
             let panels = [
                 Panel::new("Δφ", "Δφ (deg)", vec![Series::line("Δφ", &t, &dphi)]).y_range(-1.5, 1.5),
                 Panel::new("Δr", "Δr (cm)", vec![Series::line("Δr", &t, &dr)]).y_range(-3.0, 3.0),
@@ -68,7 +67,14 @@ pub fn draw(fig: Figure, path: &Path, title: &str, samples: &[Sample]) -> Result
                 Panel::new("ΔY3 stick", "ΔY3 (cm)", vec![Series::line("ΔY3", &t, &dy[1])]).y_range(-0.75, 0.75),
                 Panel::new("ΔY4 bucket", "ΔY4 (cm)", vec![Series::line("ΔY4", &t, &dy[2])]).y_range(-0.75, 0.75),
             ];
-            panels_png(path, &format!("{title} — task and cylinder errors (Fig. 4.36–4.37)"), "time (s)", &panels, 1000, 170)
+            panels_png(
+                path,
+                &format!("{title} — task and cylinder errors (Fig. 4.36–4.37)"),
+                "time (s)",
+                &panels,
+                1000,
+                170,
+            )
         }
         Figure::Hydraulics => {
             let y: Vec<(Vec<f64>, Vec<f64>)> = mov
@@ -152,7 +158,11 @@ pub fn draw(fig: Figure, path: &Path, title: &str, samples: &[Sample]) -> Result
             let x = series(samples, every, |s| s.spool[i] * 1e3);
             let yl = format!("y{} {}", i + 1, NAMES[i]);
             let panels = [
-                Panel::new("Cylinder position", "y (cm)", vec![Series::line(&yl, &t, &y), Series::dashed("desired", &t, &yd)]),
+                Panel::new(
+                    "Cylinder position",
+                    "y (cm)",
+                    vec![Series::line(&yl, &t, &y), Series::dashed("desired", &t, &yd)],
+                ),
                 Panel::new("Spool command", "U (V)", vec![Series::line("U", &t, &u)]),
                 Panel::new("Spool position (measured)", "x_sp (mm)", vec![Series::line("x_sp", &t, &x)]),
             ];

@@ -75,16 +75,20 @@ pub fn run(
     let steps = (duration / PERIOD_S).round() as u64;
     let mut cl = ClosedLoop::new(config, machine, seed)?;
     if let Some(d) = &options.out_dir {
-        std::fs::create_dir_all(d).map_err(|e| RunError::Io { path: d.display().to_string(), message: e.to_string() })?;
+        std::fs::create_dir_all(d)
+            .map_err(|e| RunError::Io { path: d.display().to_string(), message: e.to_string() })?;
     }
     let log_path = options.out_dir.as_ref().map(|d| d.join("log.csv"));
     let mut writer = match &log_path {
-        Some(p) => Some(CsvLogWriter::create(p, &[Group::Supervisor, Group::Reference, Group::TaskReference, Group::Truth])?),
+        Some(p) => {
+            Some(CsvLogWriter::create(p, &[Group::Supervisor, Group::Reference, Group::TaskReference, Group::Truth])?)
+        }
         None => None,
     };
     let mut samples = Vec::with_capacity(steps as usize);
     let mut record = LogRecord::nan();
-    let (mut prev_valve, mut prev_cyl, mut prev_task) = (ValveCommand::default(), CylinderCommand::default(), [f64::NAN; 4]);
+    let (mut prev_valve, mut prev_cyl, mut prev_task) =
+        (ValveCommand::default(), CylinderCommand::default(), [f64::NAN; 4]);
     let mut first = true;
     let valves = machine.valves;
     let start = Instant::now();
@@ -133,7 +137,12 @@ pub fn run(
     Ok(RunOutcome { metrics: m, log: log_path, plots: plots_out, samples })
 }
 
-fn sample_of(cl: &ClosedLoop, s: &crate::chain::TickSamples, at_rest: bool, valves: &[henre_machine::ValveSection; 4]) -> Sample {
+fn sample_of(
+    cl: &ClosedLoop,
+    s: &crate::chain::TickSamples,
+    at_rest: bool,
+    valves: &[henre_machine::ValveSection; 4],
+) -> Sample {
     let f = &s.sensors;
     let v = &s.valve;
     let internals = cl.plant.internals();

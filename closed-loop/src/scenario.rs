@@ -4,11 +4,18 @@
 //! | name | source | what it shows | thesis |
 //! |---|---|---|---|
 //! | `elbow`, `arc` | SPEC §4 paths through the planner | task/cylinder tracking envelopes, P-only vs PI-lead | Fig. 4.35–4.37 |
+//! | `elbow-slow` | the Elbow with its second leg in 7 s | the envelopes where the flow suffices (see below) | Fig. 4.36 |
 //! | `boom-sine-cl` | boom sine 5 cm, 0.25 Hz in cylinder space | P_s under each regulator; sustained oscillation under hydro-mechanical LS | Fig. 4.11, 4.21 |
 //! | `flow-low`, `flow-low-no-limiter` | fast diagonal wrist cycles at idle pump flow (15 L/min) | P_s collapse without the limiter; γ keeps P_s and the direction | Fig. 4.15–4.19 |
 //! | `flow-high`, `flow-high-no-limiter` | the same at rated pump flow (35 L/min) | the limiter is rarely active | Fig. 4.20 |
 //! | `direction-change`, `direction-change-no-dead-zone` | boom retract → extend → rest | limit cycle without the input dead-zone | Fig. 4.34 |
 //! | `boom-ramp` | boom triangle at 3 cm/s, K_flow = 0.8 unless given | zero ramp error with PI-lead, Δ/((1+Δ)K_p) with P-only | Fig. 4.33, Eq. 4.52 |
+//!
+//! On the JD 47 machine file the SPEC Elbow's second leg (r 210 → 140 cm in 5 s, minimum
+//! jerk) asks for 31.5 L/min of pump-fed flow at its peak (stick 24.2 L/min), more than the
+//! 35 − 10 = 25 L/min the flow limiter allows at rated pump flow with Q_min = 10 L/min: γ falls to
+//! ≈ 0.36 and the tracking error grows to several cm whatever the controller. `elbow-slow`
+//! (7 s) stays within the limit.
 //!
 //! Regulators: `els` = electronic LS + MWMF through the electro-proportional relief (plant
 //! `electro_proportional`); `hydromech` = the PVG's hydro-mechanical LS (plant `load_sensing`,
@@ -87,13 +94,26 @@ pub struct ScenarioSpec {
 /// The registry.
 pub const SCENARIOS: &[ScenarioSpec] = &[
     ScenarioSpec { name: "elbow", description: "SPEC §4 Elbow path of the wrist, φ constant (Fig. 4.35-4.36)" },
+    ScenarioSpec {
+        name: "elbow-slow",
+        description: "the Elbow with its second leg in 7 s, within the pump's flow (Fig. 4.36)",
+    },
     ScenarioSpec { name: "arc", description: "SPEC §4 Arc path of the wrist, φ constant (Fig. 4.35, 4.37)" },
     ScenarioSpec { name: "boom-sine-cl", description: "boom sine 5 cm at 0.25 Hz under feedback (Fig. 4.11, 4.21)" },
-    ScenarioSpec { name: "flow-low", description: "fast diagonal wrist cycles at idle pump flow, flow limiter on (Fig. 4.16, 4.19)" },
-    ScenarioSpec { name: "flow-low-no-limiter", description: "as flow-low without the flow limiter (Fig. 4.15, 4.17, 4.18)" },
+    ScenarioSpec {
+        name: "flow-low",
+        description: "fast diagonal wrist cycles at idle pump flow, flow limiter on (Fig. 4.16, 4.19)",
+    },
+    ScenarioSpec {
+        name: "flow-low-no-limiter",
+        description: "as flow-low without the flow limiter (Fig. 4.15, 4.17, 4.18)",
+    },
     ScenarioSpec { name: "flow-high", description: "the diagonal cycles at rated pump flow, limiter on (Fig. 4.20)" },
     ScenarioSpec { name: "flow-high-no-limiter", description: "as flow-high without the flow limiter" },
-    ScenarioSpec { name: "direction-change", description: "boom retract → extend → rest with the input dead-zone (Fig. 4.34)" },
+    ScenarioSpec {
+        name: "direction-change",
+        description: "boom retract → extend → rest with the input dead-zone (Fig. 4.34)",
+    },
     ScenarioSpec {
         name: "direction-change-no-dead-zone",
         description: "the same without the input dead-zone: limit cycle at rest (Fig. 4.34)",
@@ -157,17 +177,17 @@ fn idle_speed(machine: &Machine) -> f64 {
 
 /// Fast diagonal cycles of the wrist: out-and-down (boom lowers, stick opens) and back.
 fn diagonal_cycles() -> TaskPath {
-    let a = [1.50, 0.65];
-    let b = [2.05, 0.15];
+    let a = [1.60, 0.60];
+    let b = [2.05, 0.20];
     let legs = [
         Leg::Hold { at: a, duration_s: 0.5 },
-        Leg::Line { from: a, to: b, duration_s: 2.5 },
+        Leg::Line { from: a, to: b, duration_s: 8.0 },
         Leg::Hold { at: b, duration_s: 0.5 },
-        Leg::Line { from: b, to: a, duration_s: 2.5 },
+        Leg::Line { from: b, to: a, duration_s: 8.0 },
         Leg::Hold { at: a, duration_s: 0.5 },
-        Leg::Line { from: a, to: b, duration_s: 2.5 },
+        Leg::Line { from: a, to: b, duration_s: 8.0 },
         Leg::Hold { at: b, duration_s: 0.5 },
-        Leg::Line { from: b, to: a, duration_s: 2.5 },
+        Leg::Line { from: b, to: a, duration_s: 8.0 },
         Leg::Hold { at: a, duration_s: 1.0 },
     ];
     TaskPath::new("diagonal", &legs, 0.0, PATH_PHI_RAD)
@@ -186,10 +206,10 @@ fn actuators_at(machine: &Machine, r: f64, z: f64, name: &str) -> Result<[f64; 4
 
 /// Build a scenario.
 pub fn build(req: &ScenarioRequest, machine: &Machine) -> Result<Scenario, ScenarioError> {
-    let spec = SCENARIOS.iter().find(|s| s.name == req.name).ok_or_else(|| ScenarioError::Unknown {
-        name: req.name.clone(),
-        known: names().join(", "),
-    })?;
+    let spec = SCENARIOS
+        .iter()
+        .find(|s| s.name == req.name)
+        .ok_or_else(|| ScenarioError::Unknown { name: req.name.clone(), known: names().join(", ") })?;
     let mut plant = req.plant.clone().unwrap_or_default();
     plant.fidelity = req.fidelity;
     // the fidelity's base effects plus the file's overrides
@@ -211,12 +231,16 @@ pub fn build(req: &ScenarioRequest, machine: &Machine) -> Result<Scenario, Scena
     let mut valve_io = henre_valve_io::ValveIoConfig::default();
     let mut k_flow = req.k_flow;
     let name = spec.name;
-    let (source, start, figures): (Box<dyn CommandSource>, [f64; 4], Vec<Figure>) = match name {
-        "elbow" | "arc" => {
-            let p = if name == "elbow" { TaskPath::elbow(1.0) } else { TaskPath::arc(1.0) };
+    let (source, start, figures): (Box<dyn CommandSource>, Option<[f64; 4]>, Vec<Figure>) = match name {
+        "elbow" | "elbow-slow" | "arc" => {
+            let p = match name {
+                "elbow" => TaskPath::elbow(1.0),
+                "elbow-slow" => TaskPath::elbow_timed("elbow-slow", 5.0, 7.0, 1.0),
+                _ => TaskPath::arc(1.0),
+            };
             let s = p.start();
             let start = actuators_at(machine, s[0], s[1], name)?;
-            (Box::new(p), start, vec![Figure::Tracking, Figure::Hydraulics, Figure::Pressure, Figure::Path])
+            (Box::new(p), Some(start), vec![Figure::Tracking, Figure::Hydraulics, Figure::Pressure, Figure::Path])
         }
         "boom-sine-cl" => {
             let src = CylinderSource::new(
@@ -225,7 +249,7 @@ pub fn build(req: &ScenarioRequest, machine: &Machine) -> Result<Scenario, Scena
                 CylinderProfile::Sine { amplitude_m: 0.05, frequency_hz: 0.25, start_s: 0.5 },
                 12.5,
             );
-            (Box::new(src), actuators_at(machine, 1.80, 0.30, name)?, vec![Figure::Hydraulics, Figure::Pressure])
+            (Box::new(src), None, vec![Figure::Hydraulics, Figure::Pressure])
         }
         "flow-low" | "flow-low-no-limiter" | "flow-high" | "flow-high-no-limiter" => {
             if name.starts_with("flow-low") {
@@ -237,7 +261,7 @@ pub fn build(req: &ScenarioRequest, machine: &Machine) -> Result<Scenario, Scena
             let p = diagonal_cycles();
             let s = p.start();
             let start = actuators_at(machine, s[0], s[1], name)?;
-            (Box::new(p), start, vec![Figure::Hydraulics, Figure::Pressure, Figure::Tracking, Figure::Path])
+            (Box::new(p), Some(start), vec![Figure::Hydraulics, Figure::Pressure, Figure::Tracking, Figure::Path])
         }
         "direction-change" | "direction-change-no-dead-zone" => {
             if name.ends_with("no-dead-zone") {
@@ -256,7 +280,7 @@ pub fn build(req: &ScenarioRequest, machine: &Machine) -> Result<Scenario, Scena
                 },
                 5.0,
             );
-            (Box::new(src), actuators_at(machine, 1.80, 0.30, name)?, vec![Figure::DirectionChange, Figure::Hydraulics])
+            (Box::new(src), None, vec![Figure::DirectionChange, Figure::Hydraulics])
         }
         "boom-ramp" => {
             k_flow = Some(k_flow.unwrap_or(0.8));
@@ -266,7 +290,7 @@ pub fn build(req: &ScenarioRequest, machine: &Machine) -> Result<Scenario, Scena
                 CylinderProfile::Ramp { speed_m_s: 0.03, leg_s: 4.0, legs: 3, start_s: 0.5, blend_s: 0.3 },
                 13.5,
             );
-            (Box::new(src), actuators_at(machine, 1.80, 0.30, name)?, vec![Figure::Hydraulics])
+            (Box::new(src), None, vec![Figure::Hydraulics])
         }
         _ => unreachable!("every registered scenario is built"),
     };
@@ -280,7 +304,8 @@ pub fn build(req: &ScenarioRequest, machine: &Machine) -> Result<Scenario, Scena
         }
     }
     plant.set_effects(&effects);
-    plant.initial.actuators = Some(start);
+    // task paths start at rest at their first pose; cylinder tests at mid stroke (plant default)
+    plant.initial.actuators = start;
     plant.validate().map_err(|e| ScenarioError::Plant(e.to_string()))?;
     let config = LoopConfig { plant, supervisor: sup, valve_io, ..LoopConfig::default() };
     Ok(Scenario { name, config, source, figures })

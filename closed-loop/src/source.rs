@@ -87,10 +87,7 @@ impl Leg {
                 let a = a0 + s * (a1 - a0);
                 let rate = if (0.0..=duration_s).contains(&t) { ds / duration_s * (a1 - a0) } else { 0.0 };
                 let (sa, ca) = a.sin_cos();
-                (
-                    [centre[0] + radius_m * ca, centre[1] + radius_m * sa],
-                    [-radius_m * sa * rate, radius_m * ca * rate],
-                )
+                ([centre[0] + radius_m * ca, centre[1] + radius_m * sa], [-radius_m * sa * rate, radius_m * ca * rate])
             }
             Leg::Hold { at, .. } => (at, [0.0, 0.0]),
         }
@@ -128,12 +125,17 @@ impl TaskPath {
 
     /// SPEC §4 Elbow: (210, 60) → (210, 20) → (140, 20) cm, 5 s per leg, then `hold_s` at rest.
     pub fn elbow(hold_s: f64) -> Self {
+        Self::elbow_timed("elbow", 5.0, 5.0, hold_s)
+    }
+
+    /// The Elbow with its own leg durations (down, in).
+    pub fn elbow_timed(name: &'static str, down_s: f64, in_s: f64, hold_s: f64) -> Self {
         let legs = [
-            Leg::Line { from: [2.10, 0.60], to: [2.10, 0.20], duration_s: 5.0 },
-            Leg::Line { from: [2.10, 0.20], to: [1.40, 0.20], duration_s: 5.0 },
+            Leg::Line { from: [2.10, 0.60], to: [2.10, 0.20], duration_s: down_s },
+            Leg::Line { from: [2.10, 0.20], to: [1.40, 0.20], duration_s: in_s },
             Leg::Hold { at: [1.40, 0.20], duration_s: hold_s },
         ];
-        Self::new("elbow", &legs, 0.0, PATH_PHI_RAD)
+        Self::new(name, &legs, 0.0, PATH_PHI_RAD)
     }
 
     /// SPEC §4 Arc: quarter circle r = 40 cm about (170, 20) cm from (210, 20) to (170, 60) cm in
@@ -375,7 +377,13 @@ mod tests {
         }
         let profiles = [
             CylinderProfile::Sine { amplitude_m: 0.05, frequency_hz: 0.3, start_s: 0.5 },
-            CylinderProfile::DirectionChange { start_s: 0.5, first_m: -0.02, first_s: 1.0, second_m: 0.01, second_s: 0.6 },
+            CylinderProfile::DirectionChange {
+                start_s: 0.5,
+                first_m: -0.02,
+                first_s: 1.0,
+                second_m: 0.01,
+                second_s: 0.6,
+            },
             CylinderProfile::Ramp { speed_m_s: 0.03, leg_s: 3.0, legs: 3, start_s: 0.5, blend_s: 0.3 },
         ];
         for prof in profiles {

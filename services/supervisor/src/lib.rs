@@ -17,6 +17,7 @@
 //! | [`flow_limiter`] | shared γ keeping Q_bypass ≥ Q_min | §4.3.3 |
 //! | [`load_sense`] | P_LSi, MWMF with sub-intervals, fall-rate limit, P_sd | §4.3.4, Eq. 4.44 |
 //! | [`relief_map`] | P_s(V_p, Q_bypass) fit, inverse, TOML | §4.3.4, Fig. 4.13–4.14 |
+//! | [`relief_calibration`] | the V_p × Q_bypass calibration run (SensorFrame → ValveCommand) | §4.3.4, Fig. 4.13 |
 //! | [`config`] | [`SupervisorConfig`], regulator modes | Table 4.1, §4.2.2 |
 //! | [`supervisor`] | the composed 1 kHz [`Supervisor`] | Fig. 4.30 |
 //! | [`loop_analysis`] | margins and Bode data of the velocity loop | Fig. 4.32 |
@@ -27,6 +28,7 @@ pub mod dead_zone;
 pub mod flow_limiter;
 pub mod load_sense;
 pub mod loop_analysis;
+pub mod relief_calibration;
 pub mod relief_map;
 pub mod state_filter;
 pub mod supervisor;

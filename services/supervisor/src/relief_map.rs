@@ -382,7 +382,37 @@ impl ReliefMap {
         map.validate()?;
         Ok(map)
     }
+
+    /// The calibrated map of the default hifi plant ([`CALIBRATED_JD47_HIFI_TOML`], produced by
+    /// `henre calibrate relief`): what the supervisor uses when its config has no map.
+    pub fn calibrated_default() -> Self {
+        // The embedded table is checked by the test `calibrated_default_is_valid`; should it
+        // ever fail to parse, the nominal surface is the safe fallback.
+        Self::from_toml_str(CALIBRATED_JD47_HIFI_TOML).unwrap_or_else(|_| Self::nominal())
+    }
+
+    /// `document` (a deployment TOML) with `[<section>.relief_map]` set to this map; every other
+    /// table, key and comment is kept as it was. `section` is the supervisor's table name
+    /// (`supervisor`).
+    pub fn insert_into_toml(&self, document: &str, section: &str) -> Result<String, ReliefMapError> {
+        let mut doc: toml_edit::DocumentMut =
+            document.parse().map_err(|e: toml_edit::TomlError| ReliefMapError::Toml(e.to_string()))?;
+        let body: toml_edit::DocumentMut =
+            self.to_toml_string()?.parse().map_err(|e: toml_edit::TomlError| ReliefMapError::Toml(e.to_string()))?;
+        let entry = doc.entry(section).or_insert_with(toml_edit::table);
+        let Some(table) = entry.as_table_mut() else {
+            return Err(ReliefMapError::Toml(format!("`{section}` is not a table in the deployment file")));
+        };
+        let mut map = body.as_table().clone();
+        map.set_implicit(false);
+        table.insert("relief_map", toml_edit::Item::Table(map));
+        Ok(doc.to_string())
+    }
 }
+
+/// The relief map calibrated on the default hifi plant (seed 1) by
+/// `henre calibrate relief --plant hifi --map-out services/supervisor/data/relief_map_jd47_hifi.toml`.
+pub const CALIBRATED_JD47_HIFI_TOML: &str = include_str!("../data/relief_map_jd47_hifi.toml");
 
 /// The nominal surface behind [`ReliefMap::nominal`] (Pa): the regulated pressure P_reg(V_p)
 /// through (0, 0.8), (3, 2.0), (5, 5.2), (7, 8.5), (10, 13.0) (V, MPa), rising 0.4 % per L/min
@@ -512,6 +542,28 @@ mod tests {
         bad.pressure_pa[2][5] = 0.0;
         let e = ReliefMap::from_toml_str(&bad.to_toml_string().unwrap()).unwrap_err();
         assert!(e.to_string().contains("pressure_pa"), "{e}");
+    }
+
+    #[test]
+    fn calibrated_default_is_valid() {
+        let m = ReliefMap::from_toml_str(CALIBRATED_JD47_HIFI_TOML).expect("embedded calibrated map");
+        assert_eq!(ReliefMap::calibrated_default(), m);
+    }
+
+    #[test]
+    fn insert_into_toml_keeps_the_rest_of_the_file() {
+        let m = ReliefMap::nominal();
+        let doc = "# bench deployment\n[deployment]\nprefix = \"bench\" # keep me\n\n[supervisor]\nk_p = 5.0\n\n[supervisor.relief_map]\nvoltage_nodes_v = [0.0, 1.0]\n\n[watchdog]\ndeadline_ms = 5\n";
+        let out = m.insert_into_toml(doc, "supervisor").unwrap();
+        assert!(out.starts_with("# bench deployment\n[deployment]\nprefix = \"bench\" # keep me\n"), "{out}");
+        assert!(out.contains("k_p = 5.0") && out.contains("[watchdog]\ndeadline_ms = 5"), "{out}");
+        let v: toml::Table = toml::from_str(&out).unwrap();
+        let back: ReliefMap = v["supervisor"]["relief_map"].clone().try_into().unwrap();
+        assert_eq!(back, m);
+        // a file without a supervisor table gets one
+        let out = m.insert_into_toml("[deployment]\nprefix = \"x\"\n", "supervisor").unwrap();
+        assert!(out.contains("[supervisor.relief_map]"), "{out}");
+        assert!(m.insert_into_toml("supervisor = 3\n", "supervisor").is_err());
     }
 
     #[test]
