@@ -10,6 +10,7 @@
 //! - [`system`] builds the standard process set of a deployment and supervises it (`henre up`,
 //!   the demo, system tests).
 
+pub mod bench;
 pub mod system;
 
 use std::path::{Path, PathBuf};

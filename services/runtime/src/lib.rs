@@ -49,6 +49,10 @@ pub use deployment::{
 };
 pub use ipc::{Awaitable, Input, Ipc, IpcError, MultiInput, Output, Sample, ScopedPrefix, Tap};
 pub use telemetry::{Counter, Telemetry};
+/// The TOML crate the deployment file uses (for tools that edit sections).
+pub use toml;
+/// The sample types, for crates that reach them through the runtime.
+pub use henre_shared_types as shared_types;
 
 use henre_shared_types::ServiceId;
 

@@ -6,7 +6,8 @@
 //! verdict) and write the result to the backend.
 //!
 //! Options: `--latency-out FILE` writes the histogram of SensorFrame→ValveCommand latencies of
-//! accepted commands (real time) at exit, for `henre bench pipeline`.
+//! accepted commands (real time) at exit, for `henre bench pipeline`; `--latency-skip-ms N`
+//! leaves the first N ms out of it (start-up).
 
 use anyhow::Context;
 use henre_runtime::stats::Histogram;
@@ -17,13 +18,18 @@ use henre_valve_io::{Neutral, ValveIo, ValveIoConfig, open_backend};
 fn main() -> anyhow::Result<()> {
     let rt = Runtime::start(ServiceId::ValveIo)?;
     let mut latency_out = None;
+    let mut skip_ms = 0u64;
     let mut it = rt.args.iter();
     while let Some(a) = it.next() {
         match a.as_str() {
             "--latency-out" => latency_out = Some(it.next().context("--latency-out needs a file")?.clone()),
-            other => anyhow::bail!("henre-valve-io: unknown option {other:?} (known: --latency-out FILE)"),
+            "--latency-skip-ms" => {
+                skip_ms = it.next().context("--latency-skip-ms needs a number")?.parse().context("--latency-skip-ms")?
+            }
+            other => anyhow::bail!("henre-valve-io: unknown option {other:?} (known: --latency-out FILE, --latency-skip-ms N)"),
         }
     }
+    let record_from_ns = henre_runtime::clock::monotonic_ns() + skip_ms * 1_000_000;
     let cfg: ValveIoConfig = rt.section()?;
     let ls = rt.is_lockstep();
     let mut backend = open_backend(&cfg, &rt.ipc, ls)?;
@@ -70,6 +76,7 @@ fn main() -> anyhow::Result<()> {
             && let Some(c) = cmd
             && c.header.origin_ns != 0
             && c.header.origin_ns == origin_ns
+            && origin_ns >= record_from_ns
         {
             latency.record(henre_runtime::clock::monotonic_ns().saturating_sub(c.header.origin_ns));
         }
