@@ -46,7 +46,7 @@ pub mod loadcell;
 pub mod params;
 pub mod regressor;
 
-pub use estimator::{BucketForceEstimator, EstimatorConfig, EstimatorFaults, EstimatorTrace};
+pub use estimator::{BucketForceEstimator, EstimatorConfig, EstimatorFaults, EstimatorTrace, WrenchPoint};
 pub use ident::{
     IdentPlan, IdentPlanConfig, IdentReference, IdentSegment, IdentTick, SegmentConfig, SegmentKind, Window,
     samples_from_windows, segment_windows,

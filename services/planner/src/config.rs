@@ -9,8 +9,12 @@
 //! 10 000 that is 80e3 · 25 / 10 000 = 200 N/m at the handle, a PHANToM Omni's comfortable
 //! stiffness. The numbers the thesis does not give are estimates, documented per field.
 
+use henre_force::{EstimatorConfig, ForceParams};
 use henre_machine::GradientIkConfig;
 use serde::{Deserialize, Serialize};
+
+use crate::fixtures::FixtureConfig;
+use crate::shaping::ShapingConfig;
 
 /// Which constrained inverse kinematics runs in the loop (§3.2.4).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, Default)]
@@ -99,6 +103,29 @@ pub struct PlannerConfig {
     /// |v_d| per actuator is saturated here `[swing (rad/s), boom, stick, bucket (m/s)]`; keep it
     /// ≤ the supervisor's `max_speed` (which rejects faster commands). Ranges (0, 10].
     pub max_actuator_speed: [f64; 4],
+    /// Saturation of the coupling force at the device's force limit (Eq. 7.2): the magnitude of
+    /// `[F_θ, F_r, F_z]` is limited to this, keeping its direction (N, task space). Default
+    /// 33 kN = the Omni's 3.3 N peak × the force scale 10 000. Range (0, 1e7].
+    pub coupling_force_limit_n: f64,
+    /// The same for τ_φ (N·m). Default 3.3 kN·m (the Omni displays no roll torque; the haptic
+    /// side may drop it). Range (0, 1e7].
+    pub coupling_torque_limit_nm: f64,
+    /// Gain of the direct force feed-forward term (Eq. 7.5/7.8) added to the coupling force when
+    /// the command sets `haptic_flags::FORCE_FEEDFORWARD`: F_ff = −gain · F̂_e (the reaction of
+    /// the bucket force, in task space, before the device's force scale). Range [0, 1].
+    pub feedforward_gain: f64,
+    /// Impedance shaping (Eq. 7.9–7.11).
+    pub shaping: ShapingConfig,
+    /// Virtual fixtures (§7.4).
+    pub fixtures: FixtureConfig,
+    /// The pressure-based bucket force estimate (Eq. 5.36–5.38).
+    pub estimator: EstimatorConfig,
+    /// Identified gravity and friction parameters (Eq. 5.3, `henre identify` writes them);
+    /// absent = the machine file's true mass properties and no friction.
+    pub force_params: Option<ForceParams>,
+    /// Time constant of the first-order filter on the differentiated rod positions that gives
+    /// the estimator its rod speeds ẏ (s). Range [0, 1] (0 = raw difference).
+    pub rate_filter_s: f64,
 }
 
 impl Default for PlannerConfig {
@@ -112,6 +139,14 @@ impl Default for PlannerConfig {
             coupling_stiffness: [80e3, 80e3, 80e3, 2e3],
             max_task_speed: [2.0, 2.0, 2.0, 4.0],
             max_actuator_speed: [2.0, 1.0, 1.0, 1.0],
+            coupling_force_limit_n: 33e3,
+            coupling_torque_limit_nm: 3.3e3,
+            feedforward_gain: 1.0,
+            shaping: ShapingConfig::default(),
+            fixtures: FixtureConfig::default(),
+            estimator: EstimatorConfig::default(),
+            force_params: None,
+            rate_filter_s: 0.02,
         }
     }
 }
@@ -123,6 +158,8 @@ pub enum PlannerConfigError {
     OutOfRange { field: &'static str, value: f64, range: &'static str },
     #[error("planner config TOML: {0}")]
     Toml(String),
+    #[error("planner config `force_params`: {0}")]
+    ForceParams(String),
 }
 
 fn check(field: &'static str, value: f64, ok: bool, range: &'static str) -> Result<(), PlannerConfigError> {
@@ -187,6 +224,40 @@ impl PlannerConfig {
             |v| v > 0.0 && v <= 10.0,
             "(0, 10]",
         )?;
+        let lim = |v: f64| v > 0.0 && v <= 1e7;
+        check("coupling_force_limit_n", self.coupling_force_limit_n, lim(self.coupling_force_limit_n), "(0, 1e7] N")?;
+        check(
+            "coupling_torque_limit_nm",
+            self.coupling_torque_limit_nm,
+            lim(self.coupling_torque_limit_nm),
+            "(0, 1e7] N·m",
+        )?;
+        check("feedforward_gain", self.feedforward_gain, (0.0..=1.0).contains(&self.feedforward_gain), "[0, 1]")?;
+        check("rate_filter_s", self.rate_filter_s, (0.0..=1.0).contains(&self.rate_filter_s), "[0, 1] s")?;
+        let sh = &self.shaping;
+        let pos = |v: f64, hi: f64| v > 0.0 && v <= hi;
+        check("shaping.full_force_n", sh.full_force_n, pos(sh.full_force_n, 1e6), "(0, 1e6] N")?;
+        check("shaping.half_force_n", sh.half_force_n, pos(sh.half_force_n, 1e6), "(0, 1e6] N")?;
+        check("shaping.max_speed_m_s", sh.max_speed_m_s, pos(sh.max_speed_m_s, 10.0), "(0, 10] m/s")?;
+        check("shaping.max_rate_rad_s", sh.max_rate_rad_s, pos(sh.max_rate_rad_s, 10.0), "(0, 10] rad/s")?;
+        check("shaping.torque_lever_m", sh.torque_lever_m, pos(sh.torque_lever_m, 10.0), "(0, 10] m")?;
+        check(
+            "shaping.position_gain_per_s",
+            sh.position_gain_per_s,
+            (0.0..=100.0).contains(&sh.position_gain_per_s),
+            "[0, 100] 1/s",
+        )?;
+        self.fixtures.validate().map_err(|(field, value, range)| PlannerConfigError::OutOfRange { field, value, range })?;
+        if !(0.0..=1.0).contains(&self.estimator.friction_credit) {
+            return Err(PlannerConfigError::OutOfRange {
+                field: "estimator.friction_credit",
+                value: self.estimator.friction_credit,
+                range: "[0, 1]",
+            });
+        }
+        if let Some(p) = &self.force_params {
+            p.validate().map_err(|e| PlannerConfigError::ForceParams(e.to_string()))?;
+        }
         Ok(())
     }
 }

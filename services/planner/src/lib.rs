@@ -8,14 +8,18 @@
 //! | module | what | thesis |
 //! |---|---|---|
 //! | [`config`] | [`PlannerConfig`]: IK method and budget, cylinder law, sync speed, k_h | §3.2.4, Eq. 7.2 |
-//! | [`planner`] | the 1 kHz [`Planner`] pipeline: measure, interpret, synchronise, (fixtures), constrain, (shaping), cylinder space, coupling | Eq. 3.47–3.65, 4.49, 7.2 |
+//! | [`planner`] | the 1 kHz [`Planner`] pipeline: measure + force estimate, interpret, synchronise, fixtures, constrain, shaping, cylinder space, coupling (+ feed-forward, saturation) | Eq. 3.47–3.65, 4.49, 5.36–5.38, 7.2, 7.5 |
+//! | [`shaping`] | impedance shaping: stall curve, β for (r, z) and φ, controllers full/half/off | Eq. 7.9–7.11 |
+//! | [`fixtures`] | virtual fixtures: trench depth/grade, known-object keep-out discs | §7.4, Fig. 7.15 |
 //!
-//! Impedance shaping (Eq. 7.9–7.11), virtual fixtures (§7.4), the pressure-based bucket force
-//! estimate (Ch. 5) and passivity (§7.5) come with issue 7; their places in the pipeline are
-//! marked in [`planner`].
+//! Passivity (§7.5) acts on the haptic side (`henre-haptic`).
 
 pub mod config;
+pub mod fixtures;
 pub mod planner;
+pub mod shaping;
 
 pub use config::{CylinderLaw, GradientConfig, IkMethod, PlannerConfig, PlannerConfigError};
-pub use planner::{Planner, PlannerError, PlannerFaults, PlannerState, PlannerTrace};
+pub use fixtures::{FixtureConfig, ObjectFixture, TrenchFixture};
+pub use planner::{Planner, PlannerError, PlannerFaults, PlannerState, PlannerTrace, saturate_coupling};
+pub use shaping::{ControllerChoice, ForceSource, ShapingConfig, beta, shaping_factors, stall_force};

@@ -34,13 +34,15 @@
 //! handle that is not engaged, or `MotionMode::Hold`, gives Hold without a fault. `step` never
 //! panics and never allocates.
 
+use henre_force::{BucketForceEstimator, ForceError, ForceParams, LoadCell, WrenchPoint};
 use henre_machine::{ControlPoint, GradientIk, Machine, TaskPose, wrap_angle};
 use henre_shared_types::{
     CylinderCommand, CylinderMode, HapticCommand, HapticFeedback, MotionMode, SampleHeader, SensorFrame, ServiceId,
-    feedback_flags, haptic_flags, sensor_bits,
+    ShapingController, constraint_bits, feedback_flags, haptic_flags, sensor_bits,
 };
 
 use crate::config::{CylinderLaw, IkMethod, PlannerConfig, PlannerConfigError};
+use crate::shaping::{ForceSource, shaping_factors};
 
 /// Why a planner could not be built.
 #[derive(Debug, thiserror::Error)]
@@ -49,6 +51,8 @@ pub enum PlannerError {
     Config(#[from] PlannerConfigError),
     #[error("planner: gradient IK: {0}")]
     Ik(#[from] henre_machine::GradientIkConfigError),
+    #[error("planner: bucket force estimator: {0}")]
+    Estimator(#[from] ForceError),
 }
 
 /// Faults counted since construction.
@@ -103,7 +107,18 @@ pub struct PlannerTrace {
     pub active_constraints: u32,
     /// IK iterations used (0 for the closed form).
     pub ik_iterations: u32,
-    /// Stage 6: β for (r, z) and φ.
+    /// Stage 1: filtered rod speeds `[θ̇1, ẏ2, ẏ3, ẏ4]` and the pressure-based estimate F̂_e
+    /// `[F_r, F_z, τ_φ]` (zero when the pressures are not valid; see `estimate_valid`).
+    pub actuator_rates: [f64; 4],
+    pub force_estimate: [f64; 3],
+    pub estimate_valid: bool,
+    /// Stage 4: a fixture edited the target this cycle.
+    pub fixture_active: bool,
+    /// Stage 6: the controller in force, the force F_e it used, the corrected task velocity
+    /// v_dc `[ṙ, ż, φ̇]` (Eq. 7.1) and β for (r, z) and φ.
+    pub controller: u32,
+    pub shaping_force: [f64; 3],
+    pub v_dc: [f64; 3],
     pub beta: [f64; 2],
 }
 
@@ -116,6 +131,10 @@ pub struct Planner {
     engaged: Option<ControlPoint>,
     x_c: [f64; 4],
     last_actuators: Option<[f64; 4]>,
+    /// Rod-speed filter: previous measured actuators (`None` = restart).
+    rate_prev: Option<[f64; 4]>,
+    estimator: BucketForceEstimator,
+    load_cell: LoadCell,
     faults: PlannerFaults,
     trace: PlannerTrace,
 }
@@ -137,6 +156,11 @@ impl Planner {
             IkMethod::Gradient => Some(GradientIk::new(config.gradient.to_machine())?),
             IkMethod::ClosedForm => None,
         };
+        let params = match &config.force_params {
+            Some(p) => p.clone(),
+            None => ForceParams::from_machine(machine, Default::default()),
+        };
+        let estimator = BucketForceEstimator::new(machine, &params, &config.estimator)?;
         Ok(Self {
             machine: machine.clone(),
             config: config.clone(),
@@ -144,6 +168,9 @@ impl Planner {
             engaged: None,
             x_c: [0.0; 4],
             last_actuators: None,
+            rate_prev: None,
+            estimator,
+            load_cell: LoadCell::new(machine),
             faults: PlannerFaults::default(),
             trace: PlannerTrace { beta: [1.0, 1.0], ..PlannerTrace::default() },
         })
@@ -166,6 +193,11 @@ impl Planner {
         &self.trace
     }
 
+    /// The bucket force estimator (its faults and the pieces of the last estimate).
+    pub fn estimator(&self) -> &BucketForceEstimator {
+        &self.estimator
+    }
+
     /// Forget the synchronisation: the next engaged cycle starts again from the measured pose.
     pub fn reset(&mut self) {
         self.engaged = None;
@@ -179,11 +211,17 @@ impl Planner {
         self.trace.beta = [1.0, 1.0];
         self.trace.active_constraints = 0;
         self.trace.ik_iterations = 0;
-        // 1 — measure
+        self.trace.fixture_active = false;
+        self.trace.v_dc = [0.0; 3];
+        // 1 — measure (+ rod speeds and the bucket force estimate)
         if !self.measure(sensors, haptic) {
             self.faults.sensor += 1;
+            self.rate_prev = None;
+            self.trace.force_estimate = [0.0; 3];
+            self.trace.estimate_valid = false;
             return self.hold();
         }
+        self.estimate(sensors);
         // 2 — interpret
         let point = match self.interpret(haptic) {
             Intent::Hold => return self.hold(),
@@ -196,13 +234,22 @@ impl Planner {
         };
         // 3 — synchronise
         let synced = self.synchronise(haptic, point);
-        // 4 — virtual fixtures (issue 7, §7.4): no fixture yet; x_c / v_c pass unchanged.
+        // 4 — virtual fixtures (§7.4) on a copy of x_c, v_c (x_c itself keeps following the handle)
+        let mut target = self.x_c;
+        let mut v_target = self.trace.commanded_velocity;
+        if !self.config.fixtures.is_empty()
+            && self.config.fixtures.apply(&mut target, &mut v_target, point, self.machine.dh.a4_m)
+        {
+            self.trace.fixture_active = true;
+            self.trace.active_constraints |= constraint_bits::FIXTURE;
+        }
         // 5 — constrained IK and velocity
-        if !self.constrain(point) {
+        if !self.constrain(point, target, v_target) {
             self.faults.kinematics += 1;
             return self.hold();
         }
-        // 6 — impedance shaping (issue 7, Eq. 7.9–7.11): β = 1.
+        // 6 — impedance shaping (Eq. 7.9–7.11)
+        self.shape(haptic, true);
         // 7 — cylinder space
         let Some(cylinder) = self.to_cylinder() else {
             self.faults.kinematics += 1;
@@ -228,6 +275,70 @@ impl Planner {
         self.trace.measured_pose = pose.to_array();
         self.last_actuators = Some(sensors.position);
         true
+    }
+
+    /// Stage 1b: rod speeds from the filtered difference of the measured actuators, and the
+    /// pressure-based estimate F̂_e (Eq. 5.36–5.38) at the measured joints.
+    fn estimate(&mut self, sensors: &SensorFrame) {
+        let y = sensors.position;
+        let dt = self.config.period_s;
+        let alpha = dt / (self.config.rate_filter_s + dt);
+        match self.rate_prev {
+            Some(prev) => {
+                for i in 0..4 {
+                    let raw = (y[i] - prev[i]) / dt;
+                    self.trace.actuator_rates[i] += alpha * (raw - self.trace.actuator_rates[i]);
+                }
+            }
+            None => self.trace.actuator_rates = [0.0; 4],
+        }
+        self.rate_prev = Some(y);
+        let q = self.trace.measured_joints;
+        let w = self.estimator.estimate(sensors, &q, &self.trace.actuator_rates);
+        self.trace.force_estimate = w;
+        self.trace.estimate_valid = self.estimator.trace().valid;
+        let cell = (self.config.shaping.force_source == ForceSource::LoadCell
+            && sensors.valid & sensor_bits::LOAD_CELL != 0)
+            .then_some(&sensors.load_cell_n);
+        self.trace.shaping_force = self.shaping_force(cell);
+    }
+
+    /// F_e for shaping and feed-forward from the configured source.
+    fn shaping_force(&self, sensors_load_cell: Option<&[f64; 3]>) -> [f64; 3] {
+        if let Some(cell) = sensors_load_cell {
+            let q = self.trace.measured_joints;
+            if let Some(w) = self.load_cell.wrench(&q, cell) {
+                if w.iter().all(|v| v.is_finite()) {
+                    // the load cell reports at the wrist; shaping wants the configured point
+                    return match self.estimator.config().point {
+                        WrenchPoint::Wrist => w,
+                        WrenchPoint::Tip => {
+                            let wrist = self.machine.forward(&q, ControlPoint::Proximal);
+                            let tip = self.machine.forward(&q, ControlPoint::Distal);
+                            henre_force::loadcell::shift_moment(&w, [wrist.r, wrist.z], [tip.r, tip.z])
+                        }
+                    };
+                }
+            }
+        }
+        self.trace.force_estimate
+    }
+
+    /// Stage 6: the controller in force, v_dc = v_b + k_p (x_b − x_m) (Eq. 7.1) in (r, z, φ),
+    /// and β (Eq. 7.10). `position_term`: false in rate mode (v_dc = v_b).
+    fn shape(&mut self, h: &HapticCommand, position_term: bool) {
+        let controller = self.config.shaping.resolve(h.controller);
+        self.trace.controller = controller as u32;
+        let kp = if position_term { self.config.shaping.position_gain_per_s } else { 0.0 };
+        let (xb, xm, vb) = (self.trace.achievable_pose, self.trace.measured_pose, self.trace.achievable_velocity);
+        let v_dc = [vb[1] + kp * (xb[1] - xm[1]), vb[2] + kp * (xb[2] - xm[2]), vb[3] + kp * wrap_angle(xb[3] - xm[3])];
+        self.trace.v_dc = v_dc;
+        let f_e = self.trace.shaping_force;
+        self.trace.beta = if controller == ShapingController::Off {
+            [1.0, 1.0]
+        } else {
+            shaping_factors(&self.config.shaping, controller, &v_dc, &f_e)
+        };
     }
 
     /// Stage 2: what the command asks for.
@@ -291,24 +402,18 @@ impl Planner {
 
     /// Stage 5: constrained IK of x_c and the constrained velocity mapping of v_c at Θ_d.
     /// `false` if no finite answer.
-    fn constrain(&mut self, point: ControlPoint) -> bool {
-        let target = TaskPose::from_array(self.x_c);
+    fn constrain(&mut self, point: ControlPoint, x_t: [f64; 4], v: [f64; 4]) -> bool {
+        let target = TaskPose::from_array(x_t);
         let sol = match self.gradient.as_mut() {
             Some(g) => g.solve(&self.machine, &target, point),
             None => self.machine.constrained_inverse(&target, point),
         };
         let Ok(sol) = sol else { return false };
-        let v = self.trace.commanded_velocity;
         let v_task = [sol.pose.r * v[0], v[1], v[2], v[3]];
         // Limits that will be active at the end of this step (x_c + v_c dt) hold their joint
         // before the integration carries it past (Fig. 3.6–3.7).
         let dt = self.config.period_s;
-        let ahead = TaskPose::new(
-            self.x_c[0] + v[0] * dt,
-            self.x_c[1] + v[1] * dt,
-            self.x_c[2] + v[2] * dt,
-            self.x_c[3] + v[3] * dt,
-        );
+        let ahead = TaskPose::new(x_t[0] + v[0] * dt, x_t[1] + v[1] * dt, x_t[2] + v[2] * dt, x_t[3] + v[3] * dt);
         let hint = self.machine.constrained_inverse(&ahead, point).map(|s| s.active).unwrap_or(sol.active);
         let cv = self.machine.constrained_joint_velocity(&sol.joints, &v_task, point, hint);
         let finite = sol.joints.iter().chain(cv.joint_velocity.iter()).all(|x| x.is_finite());
@@ -324,14 +429,27 @@ impl Planner {
         true
     }
 
-    /// Stage 7: desired joints and rates → cylinder command.
+    /// Stage 7: desired joints and rates → cylinder command. Shaping (Eq. 7.11) scales the
+    /// whole corrected command of the supervisor's law v_dc = v_d + K_p (y_d − y) (Eq. 4.49)
+    /// by sending y″_d = y + β (y_d − y) and v″_d = β v_d: boom and stick with β_rz, the bucket
+    /// with β_φ, the swing unshaped (β is a task-space factor; per cylinder this is exact when
+    /// β_rz = β_φ, and keeps β = 0 a stall at the measured position).
     fn to_cylinder(&mut self) -> Option<CylinderCommand> {
         let q = self.trace.joints_d;
-        let y_d = self.machine.actuators_from_joints(&q);
+        let mut y_d = self.machine.actuators_from_joints(&q);
         let mut v_d = self.machine.actuator_rates_from_joint_rates(&q, &self.trace.joint_rates_d);
+        let y = self.trace.measured_actuators;
         for i in 0..4 {
             let lim = self.config.max_actuator_speed[i];
-            v_d[i] = v_d[i] * self.trace.beta[if i == 3 { 1 } else { 0 }];
+            let b = match i {
+                0 => 1.0,
+                3 => self.trace.beta[1],
+                _ => self.trace.beta[0],
+            };
+            if b != 1.0 {
+                y_d[i] = y[i] + b * (y_d[i] - y[i]);
+                v_d[i] *= b;
+            }
             v_d[i] = v_d[i].clamp(-lim, lim);
         }
         if !y_d.iter().chain(v_d.iter()).all(|x| x.is_finite()) {
@@ -363,12 +481,22 @@ impl Planner {
         for i in 0..4 {
             f[i] = -k[i] * e[i];
         }
+        // direct force feed-forward (Eq. 7.5/7.8): the reaction of the bucket force
+        let f_e = self.trace.shaping_force;
+        let mut ff = [0.0; 3];
+        if h.flags & haptic_flags::FORCE_FEEDFORWARD != 0 {
+            for i in 0..3 {
+                ff[i] = -self.config.feedforward_gain * f_e[i];
+                f[i + 1] += ff[i];
+            }
+        }
+        saturate_coupling(&mut f, self.config.coupling_force_limit_n, self.config.coupling_torque_limit_nm);
         HapticFeedback {
             header: SampleHeader::new(ServiceId::Planner),
             coupling_force: f,
             bucket_pose: x_b,
-            bucket_force: [0.0; 3],
-            feedforward_force: [0.0; 3],
+            bucket_force: f_e,
+            feedforward_force: ff,
             beta: self.trace.beta,
             active_constraints: self.trace.active_constraints,
             flags: if synced { feedback_flags::SYNCED } else { 0 },
@@ -385,9 +513,17 @@ impl Planner {
         let v_task = [pose.r * v[0], v[1], v[2], v[3]];
         let cv = self.machine.constrained_joint_velocity(&q, &v_task, point, 0);
         let mut v_d = self.machine.actuator_rates_from_joint_rates(&q, &cv.joint_velocity);
+        self.trace.achievable_pose = pose.to_array();
+        self.trace.achievable_velocity = cv.task_velocity;
+        self.shape(h, false);
         for i in 0..4 {
             let lim = self.config.max_actuator_speed[i];
-            v_d[i] = v_d[i].clamp(-lim, lim);
+            let b = match i {
+                0 => 1.0,
+                3 => self.trace.beta[1],
+                _ => self.trace.beta[0],
+            };
+            v_d[i] = (b * v_d[i]).clamp(-lim, lim);
         }
         if !v_d.iter().all(|x| x.is_finite()) {
             self.faults.kinematics += 1;
@@ -410,6 +546,7 @@ impl Planner {
         let fb = HapticFeedback {
             header: SampleHeader::new(ServiceId::Planner),
             bucket_pose: pose.to_array(),
+            bucket_force: self.trace.shaping_force,
             beta: self.trace.beta,
             active_constraints: cv.active,
             flags: feedback_flags::SYNCED,
@@ -435,14 +572,37 @@ impl Planner {
         if !pose.iter().all(|v| v.is_finite()) {
             pose = [0.0; 4];
         }
+        let mut force = self.trace.shaping_force;
+        if !force.iter().all(|v| v.is_finite()) {
+            force = [0.0; 3];
+        }
         let fb = HapticFeedback {
             header: SampleHeader::new(ServiceId::Planner),
             bucket_pose: pose,
+            bucket_force: force,
             beta: [1.0, 1.0],
             ..HapticFeedback::default()
         };
         (cmd, fb)
     }
+}
+
+/// Saturate the coupling force at the device's limits: ‖[F_θ, F_r, F_z]‖ ≤ `force_limit`
+/// (direction kept) and |τ_φ| ≤ `torque_limit`. Non-finite forces become zero.
+#[inline]
+pub fn saturate_coupling(f: &mut [f64; 4], force_limit: f64, torque_limit: f64) {
+    if !f.iter().all(|v| v.is_finite()) {
+        *f = [0.0; 4];
+        return;
+    }
+    let n = (f[0] * f[0] + f[1] * f[1] + f[2] * f[2]).sqrt();
+    if n > force_limit {
+        let s = force_limit / n;
+        f[0] *= s;
+        f[1] *= s;
+        f[2] *= s;
+    }
+    f[3] = f[3].clamp(-torque_limit, torque_limit);
 }
 
 #[inline]

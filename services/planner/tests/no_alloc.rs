@@ -8,8 +8,8 @@ use std::cell::Cell;
 
 use common::{PHI, command, frame_at};
 use henre_machine::Machine;
-use henre_planner::{IkMethod, Planner, PlannerConfig};
-use henre_shared_types::MotionMode;
+use henre_planner::{FixtureConfig, IkMethod, ObjectFixture, Planner, PlannerConfig, TrenchFixture};
+use henre_shared_types::{MotionMode, haptic_flags};
 
 struct Counting;
 
@@ -43,8 +43,25 @@ static GLOBAL: Counting = Counting;
 fn step_allocates_nothing() {
     let m = Machine::jd47();
     for ik in [IkMethod::Gradient, IkMethod::ClosedForm] {
-        let mut p = Planner::new(&PlannerConfig { ik, ..PlannerConfig::default() }, &m).unwrap();
-        let f = frame_at(&m, 1.9, 0.4, PHI, 1);
+        // shaping, fixtures and the force estimate on (pressures in the frame)
+        let cfg = PlannerConfig {
+            ik,
+            fixtures: FixtureConfig {
+                trench: Some(TrenchFixture {
+                    floor_z_m: -0.1,
+                    r_ref_m: 2.0,
+                    grade: 0.05,
+                    swing_rad: 0.0,
+                    swing_half_width_rad: 0.5,
+                }),
+                objects: vec![ObjectFixture { r_m: 2.4, z_m: 0.0, radius_m: 0.2, swing_rad: 0.0, swing_half_width_rad: 0.5 }],
+            },
+            ..PlannerConfig::default()
+        };
+        let mut p = Planner::new(&cfg, &m).unwrap();
+        let mut f = frame_at(&m, 1.9, 0.4, PHI, 1);
+        f.cap_pressure_pa = [0.0, 8e6, 6e6, 5e6];
+        f.rod_pressure_pa = [0.0, 1e6, 2e6, 1e6];
         let mut bad = f;
         bad.position[1] = f64::NAN;
         let mut out = 0.0;
@@ -58,6 +75,11 @@ fn step_allocates_nothing() {
             if k % 700 == 9 {
                 h.task_velocity[2] = f64::NAN;
             }
+            h.controller = (k % 3) as u32; // off, half, full
+            if k % 2 == 0 {
+                h.flags |= haptic_flags::FORCE_FEEDFORWARD;
+            }
+            h.task_position[2] -= 0.3e-3 * k as f64; // down through the trench fixture
             let frame = if k % 900 == 11 { &bad } else { &f };
             let (c, fb) = p.step(frame, &h);
             out += c.position[1] + fb.coupling_force[1];
@@ -66,5 +88,6 @@ fn step_allocates_nothing() {
         assert!(out.is_finite());
         assert_eq!(COUNT.with(|c| c.get()), 0, "{ik:?}: allocations in Planner::step");
         assert!(p.faults().total() > 0, "fault paths were exercised");
+        assert!(p.trace().estimate_valid || p.estimator().faults().total() == 0);
     }
 }

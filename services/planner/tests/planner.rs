@@ -102,7 +102,9 @@ fn cylinder_velocity_is_the_derivative_of_the_cylinder_position() {
 #[test]
 fn beyond_the_workspace_the_coupling_pulls_back_to_the_edge() {
     let m = Machine::jd47();
-    let mut p = planner(IkMethod::Gradient);
+    // unsaturated coupling here (the saturation has its own test)
+    let cfg = PlannerConfig { coupling_force_limit_n: 1e7, ..PlannerConfig::default() };
+    let mut p = Planner::new(&cfg, &m).unwrap();
     let f = frame_at(&m, 2.2, 0.4, PHI, 1);
     // synchronise at the measured pose, then the handle moves out in r at 0.2 m/s to r = 3 m
     let mut r = 2.2;
