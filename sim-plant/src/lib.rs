@@ -23,6 +23,7 @@
 #![allow(clippy::neg_cmp_op_on_partial_ord, clippy::needless_range_loop)]
 
 pub mod config;
+pub mod dig;
 pub mod dynamics;
 pub mod effects;
 pub mod environment;
@@ -31,6 +32,9 @@ pub mod plant;
 pub mod runner;
 pub mod scenario;
 pub mod spool;
+
+/// The soil crate (DiMaio soil, trench, buried objects), re-exported for the plant's users.
+pub use henre_soil as soil;
 
 pub use config::{ConfigError, Fidelity, PlantConfig, Regulator};
 pub use effects::{EffectError, EffectId, EffectSpec, Effects, ParamSpec, REGISTRY};

@@ -8,7 +8,17 @@
 //!   `{"sim_seconds", "wall_seconds", "steps", "log", "plot", "plant", "effects", "scenario",
 //!   "seed", "real_time_factor", "input_faults", "final_actuators", "supply_pressure_min_pa",
 //!   "supply_pressure_max_pa"}` (stable contract: scripts depend on it).
-//! - `henre sim scenarios [--json]`: the open-loop scenarios.
+//! - `henre sim run --scenario dig --plant reduced|hifi [--seed N] [--soil FILE] [--duration S]
+//!   [--json]`: the scripted dig cycle in the soil (`henre_sim_plant::dig`); writes `log.csv`,
+//!   `plot.png` (forces, load cells, volumes, tip) and `trench.png` (trench profile and bucket
+//!   path). `--json`: `{"sim_seconds", "wall_seconds", "steps", "log", "plot", "trench_plot",
+//!   "plant", "regulator", "effects", "scenario", "seed", "real_time_factor", "cycles",
+//!   "removed_m3", "bucket_m3", "pile_m3", "volume_balance_error_m3" (removed − bucket − pile),
+//!   "productivity_m3_per_min" (removed per simulated minute), "bucket_force_peak_n",
+//!   "bucket_force_mean_in_soil_n", "cycle_force_peaks_n", "cycle_fill_m3", "load_pin_peak_n",
+//!   "link_force_peak_n", "trench_depth_m", "shear_count", "ik_failures", "input_faults",
+//!   "soil_faults"}` (stable contract).
+//! - `henre sim scenarios [--json]`: the open-loop scenarios (and `dig`).
 //! - `henre sim effects [--json]`: the effect registry (names, parameters, defaults, ranges).
 //! - `henre sim convergence [--scenario NAME] [--duration S] [--json]`: step-size study of the
 //!   hifi plant's dynamic structure.
@@ -21,6 +31,7 @@ use std::path::{Path, PathBuf};
 use anyhow::{Context, bail};
 use henre_machine::Machine;
 use henre_sim_plant::effects::{self, REGISTRY};
+use henre_sim_plant::dig::{self, DigParams, DigRunOptions};
 use henre_sim_plant::runner::{self, RunOptions};
 use henre_sim_plant::scenario::{self, SCENARIOS, Schedule};
 use henre_sim_plant::{Fidelity, NoEnvironment, Plant, PlantConfig, Regulator};
@@ -88,6 +99,9 @@ pub struct RunArgs {
     /// Do not write the plot.
     #[arg(long)]
     pub no_plot: bool,
+    /// Soil config TOML for `--scenario dig` (default: the soil crate's defaults).
+    #[arg(long, value_name = "FILE")]
+    pub soil: Option<PathBuf>,
     /// Print one JSON object (the contract in the module docs).
     #[arg(long)]
     pub json: bool,
@@ -176,13 +190,47 @@ fn closed_loop_dispatch(_name: &str, _args: &RunArgs) -> Option<anyhow::Result<(
 }
 
 fn run_sim(args: RunArgs) -> anyhow::Result<()> {
+    if args.scenario.as_deref() == Some(dig::DIG_SCENARIO.name) && args.input.is_none() {
+        let j = dig_run(&args)?;
+        print_dig(&j, args.json);
+        return Ok(());
+    }
+    let Some(j) = open_loop(&args)? else { return Ok(()) };
+    if args.json {
+        println!("{j}");
+    } else {
+        println!(
+            "{}: {:.3} s simulated in {:.3} s ({:.0}× real time), {} steps, {} plant, {}",
+            j["scenario"].as_str().unwrap_or_default(),
+            j["sim_seconds"].as_f64().unwrap_or_default(),
+            j["wall_seconds"].as_f64().unwrap_or_default(),
+            j["real_time_factor"].as_f64().unwrap_or_default(),
+            j["steps"],
+            args.plant,
+            j["regulator"].as_str().unwrap_or_default()
+        );
+        println!("effects: {}", j["effects"].as_str().unwrap_or_default());
+        println!("log:  {}", j["log"].as_str().unwrap_or_default());
+        if let Some(p) = j["plot"].as_str() {
+            println!("plot: {p}");
+        }
+        let input_faults = j["input_faults"].as_u64().unwrap_or_default();
+        if input_faults > 0 {
+            println!("invalid input ticks (treated as neutral): {input_faults}");
+        }
+    }
+    Ok(())
+}
+
+/// The open-loop run; `None` when a closed-loop scenario was dispatched (it prints itself).
+fn open_loop(args: &RunArgs) -> anyhow::Result<Option<serde_json::Value>> {
     let machine = load_machine(&args.machine)?;
     let (label, schedule): (String, Schedule) = match (&args.scenario, &args.input) {
         (Some(name), None) => match scenario::lookup(name, &machine) {
             Some(s) => (name.clone(), s),
             None => {
-                if let Some(result) = closed_loop_dispatch(name, &args) {
-                    return result;
+                if let Some(result) = closed_loop_dispatch(name, args) {
+                    return result.map(|()| None);
                 }
                 bail!("unknown scenario `{name}`, known: {}", scenario::names().join(", "));
             }
@@ -229,8 +277,7 @@ fn run_sim(args: RunArgs) -> anyhow::Result<()> {
     let summary = runner::run_open_loop(&mut plant, &schedule, &mut NoEnvironment, &options)?;
     let f = summary.faults;
     let input_faults = f.invalid_input_ticks;
-    if args.json {
-        let j = serde_json::json!({
+    let j = serde_json::json!({
             "sim_seconds": summary.sim_seconds,
             "wall_seconds": summary.wall_seconds,
             "steps": summary.steps,
@@ -248,27 +295,7 @@ fn run_sim(args: RunArgs) -> anyhow::Result<()> {
             "supply_pressure_min_pa": summary.supply_pressure_range_pa.0,
             "supply_pressure_max_pa": summary.supply_pressure_range_pa.1,
         });
-        println!("{j}");
-    } else {
-        println!(
-            "{label}: {:.3} s simulated in {:.3} s ({:.0}× real time), {} steps, {} plant, {}",
-            summary.sim_seconds,
-            summary.wall_seconds,
-            summary.sim_seconds / summary.wall_seconds.max(1e-9),
-            summary.steps,
-            args.plant,
-            cfg.regulator.name()
-        );
-        println!("effects: {}", effects.to_spec());
-        println!("log:  {}", path_str(summary.log.as_deref()).unwrap_or_default());
-        if let Some(p) = &summary.plot {
-            println!("plot: {}", p.display());
-        }
-        if input_faults > 0 {
-            println!("invalid input ticks (treated as neutral): {input_faults}");
-        }
-    }
-    Ok(())
+    Ok(Some(j))
 }
 
 fn path_str(p: Option<&Path>) -> Option<String> {
@@ -284,12 +311,18 @@ fn list_scenarios(args: ListArgs) -> anyhow::Result<()> {
             .iter()
             .zip(&durations)
             .map(|(s, d)| serde_json::json!({"name": s.name, "description": s.description, "duration_s": d}))
+            .chain(std::iter::once({
+                let d = dig::DIG_SCENARIO;
+                serde_json::json!({"name": d.name, "description": d.description, "duration_s": d.default_duration_s})
+            }))
             .collect();
         println!("{}", serde_json::json!({ "scenarios": v }));
     } else {
         for (s, d) in SCENARIOS.iter().zip(&durations) {
             println!("{:<16} {:>6.1} s  {}", s.name, d, s.description);
         }
+        let d = dig::DIG_SCENARIO;
+        println!("{:<16} {:>6.1} s  {}", d.name, d.default_duration_s, d.description);
     }
     Ok(())
 }
@@ -370,4 +403,258 @@ fn convergence(args: ConvergenceArgs) -> anyhow::Result<()> {
         }
     }
     Ok(())
+}
+
+/// `--scenario dig`: the scripted dig cycles with the soil attached; returns the JSON object.
+fn dig_run(args: &RunArgs) -> anyhow::Result<serde_json::Value> {
+    let machine = load_machine(&args.machine)?;
+    let params = DigParams::default();
+    let start = dig::start_actuators(&machine, &params).context("dig script")?;
+    let duration = args.duration.unwrap_or(f64::from(params.cycles) * params.cycle_s());
+    if !(duration.is_finite() && duration > 0.0 && duration <= 86_400.0) {
+        bail!("--duration {duration} is outside (0, 86400] s");
+    }
+    let soil_cfg = match &args.soil {
+        Some(p) => {
+            let text = std::fs::read_to_string(p).with_context(|| format!("reading {}", p.display()))?;
+            henre_sim_plant::soil::SoilConfig::from_toml_str(&text).with_context(|| format!("--soil {}", p.display()))?
+        }
+        None => henre_sim_plant::soil::SoilConfig::default(),
+    };
+    let mut soil = henre_sim_plant::soil::Soil::new(&soil_cfg).context("soil config")?;
+    let mut cfg = build_config(&args.plant, &args.config, &args.effects, &args.regulator)?;
+    cfg.initial.actuators = Some(start);
+    let effects = cfg.effects()?;
+    let mut plant = Plant::new(&cfg, &machine, args.seed)?;
+    let out = args.out.clone().unwrap_or_else(|| PathBuf::from(format!("out/sim/dig-{}-s{}", args.plant, args.seed)));
+    std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
+    let options = DigRunOptions {
+        duration_s: duration,
+        log: Some(out.join("log.csv")),
+        plot: (!args.no_plot).then(|| out.join("plot.png")),
+        trench_plot: (!args.no_plot).then(|| out.join("trench.png")),
+        title: format!("dig — {} plant, {}, seed {}", args.plant, cfg.regulator.name(), args.seed),
+    };
+    let s = dig::run_dig(&mut plant, &mut soil, &params, &options)?;
+    Ok(serde_json::json!({
+        "sim_seconds": s.sim_seconds,
+        "wall_seconds": s.wall_seconds,
+        "steps": s.steps,
+        "log": path_str(s.log.as_deref()),
+        "plot": path_str(s.plot.as_deref()),
+        "trench_plot": path_str(s.trench_plot.as_deref()),
+        "plant": args.plant,
+        "regulator": cfg.regulator.name(),
+        "effects": effects.to_spec(),
+        "scenario": dig::DIG_SCENARIO.name,
+        "seed": args.seed,
+        "real_time_factor": s.sim_seconds / s.wall_seconds.max(1e-9),
+        "cycles": s.cycles,
+        "removed_m3": s.removed_m3,
+        "bucket_m3": s.bucket_m3,
+        "pile_m3": s.pile_m3,
+        "volume_balance_error_m3": s.volume_balance_error_m3,
+        "productivity_m3_per_min": s.productivity_m3_per_min,
+        "bucket_force_peak_n": s.bucket_force_peak_n,
+        "bucket_force_mean_in_soil_n": s.bucket_force_mean_in_soil_n,
+        "cycle_force_peaks_n": s.cycle_force_peaks_n,
+        "cycle_fill_m3": s.cycle_fill_m3,
+        "load_pin_peak_n": s.load_pin_peak_n,
+        "link_force_peak_n": s.link_force_peak_n,
+        "trench_depth_m": s.trench_depth_m,
+        "shear_count": s.shear_count,
+        "ik_failures": s.ik_failures,
+        "input_faults": s.input_faults,
+        "soil_faults": s.soil_faults,
+    }))
+}
+
+fn print_dig(j: &serde_json::Value, json: bool) {
+    if json {
+        println!("{j}");
+        return;
+    }
+    let f = |k: &str| j[k].as_f64().unwrap_or(f64::NAN);
+    println!(
+        "dig: {:.1} s simulated in {:.2} s ({:.0}× real time), {} cycles, {} plant, {}",
+        f("sim_seconds"),
+        f("wall_seconds"),
+        f("real_time_factor"),
+        j["cycles"],
+        j["plant"].as_str().unwrap_or_default(),
+        j["regulator"].as_str().unwrap_or_default()
+    );
+    println!(
+        "removed {:.4} m³ (bucket {:.4}, pile {:.4}, balance error {:.1e} m³), {:.3} m³/min",
+        f("removed_m3"),
+        f("bucket_m3"),
+        f("pile_m3"),
+        f("volume_balance_error_m3"),
+        f("productivity_m3_per_min")
+    );
+    println!(
+        "bucket force peak {:.0} N, mean in soil {:.0} N; trench {:.2} m deep",
+        f("bucket_force_peak_n"),
+        f("bucket_force_mean_in_soil_n"),
+        f("trench_depth_m")
+    );
+    for k in ["log", "plot", "trench_plot"] {
+        if let Some(p) = j[k].as_str() {
+            println!("{k}: {p}");
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use clap::Parser;
+
+    #[derive(clap::Parser)]
+    struct T {
+        #[command(flatten)]
+        run: RunArgs,
+    }
+
+    fn args(a: &[&str]) -> RunArgs {
+        T::try_parse_from(std::iter::once("run").chain(a.iter().copied())).unwrap().run
+    }
+
+    fn tmp(name: &str) -> PathBuf {
+        let d = std::env::temp_dir().join(format!("henre-sim-cli-{}-{name}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&d);
+        d
+    }
+
+    /// The `--json` contract of the open-loop runner: the documented fields, and the files
+    /// exist where it says.
+    #[test]
+    fn open_loop_json_contract() {
+        let out = tmp("open");
+        let o = out.to_str().unwrap();
+        let a = args(&["--plant", "reduced", "--scenario", "boom-step", "--duration", "0.5", "--out", o, "--json"]);
+        let j = open_loop(&a).unwrap().unwrap();
+        for k in [
+            "sim_seconds",
+            "wall_seconds",
+            "steps",
+            "log",
+            "plot",
+            "plant",
+            "effects",
+            "scenario",
+            "seed",
+            "real_time_factor",
+            "input_faults",
+            "final_actuators",
+            "supply_pressure_min_pa",
+            "supply_pressure_max_pa",
+        ] {
+            assert!(j.get(k).is_some(), "missing `{k}` in {j}");
+        }
+        assert_eq!(j["steps"], 500);
+        assert!((j["sim_seconds"].as_f64().unwrap() - 0.5).abs() < 1e-9);
+        assert!(Path::new(j["log"].as_str().unwrap()).is_file());
+        assert!(Path::new(j["plot"].as_str().unwrap()).is_file());
+        let _ = std::fs::remove_dir_all(&out);
+    }
+
+    /// `--scenario dig --json`: the contract fields, volume balance, productivity = removed
+    /// per simulated minute; same seed ⇒ same figures.
+    #[test]
+    fn dig_json_contract_and_determinism() {
+        let out = tmp("dig");
+        let o = out.to_str().unwrap();
+        let run = |seed: &str| {
+            dig_run(&args(&[
+                "--plant", "reduced", "--scenario", "dig", "--duration", "15", "--seed", seed, "--out", o, "--json",
+            ]))
+            .unwrap()
+        };
+        let j = run("3");
+        for k in [
+            "sim_seconds",
+            "wall_seconds",
+            "steps",
+            "log",
+            "plot",
+            "trench_plot",
+            "removed_m3",
+            "productivity_m3_per_min",
+            "bucket_force_peak_n",
+            "volume_balance_error_m3",
+            "bucket_m3",
+            "pile_m3",
+            "cycles",
+        ] {
+            assert!(j.get(k).is_some(), "missing `{k}` in {j}");
+        }
+        let removed = j["removed_m3"].as_f64().unwrap();
+        assert!(removed > 0.02, "one cycle removes soil: {removed}");
+        let bal = removed - j["bucket_m3"].as_f64().unwrap() - j["pile_m3"].as_f64().unwrap();
+        assert!((bal - j["volume_balance_error_m3"].as_f64().unwrap()).abs() < 1e-12);
+        assert!(j["volume_balance_error_m3"].as_f64().unwrap().abs() < 1e-9);
+        let prod = j["productivity_m3_per_min"].as_f64().unwrap();
+        assert!((prod - removed / (15.0 / 60.0)).abs() < 1e-9, "{prod}");
+        assert!(j["bucket_force_peak_n"].as_f64().unwrap() > 1000.0);
+        for k in ["log", "plot", "trench_plot"] {
+            assert!(Path::new(j[k].as_str().unwrap()).is_file(), "{k}");
+        }
+        let again = run("3");
+        for k in ["removed_m3", "bucket_force_peak_n", "pile_m3"] {
+            assert_eq!(j[k], again[k], "{k}: same seed, same result");
+        }
+        let _ = std::fs::remove_dir_all(&out);
+    }
+
+    /// Malformed inputs are errors that name what was wrong, never a panic.
+    #[test]
+    fn malformed_inputs_are_clear_errors() {
+        let dir = tmp("bad");
+        std::fs::create_dir_all(&dir).unwrap();
+        let o = dir.join("out");
+        let o = o.to_str().unwrap();
+        let err = |a: RunArgs| -> String {
+            let r = if a.scenario.as_deref() == Some("dig") { dig_run(&a).map(|_| ()) } else { open_loop(&a).map(|_| ()) };
+            format!("{:#}", r.expect_err("must fail"))
+        };
+        // a CSV input with a broken number
+        let bad_csv = dir.join("bad.csv");
+        std::fs::write(&bad_csv, "time_s,v_in2_v\n0.0,6.0\n0.5,seven\n").unwrap();
+        let e = err(args(&["--input", bad_csv.to_str().unwrap(), "--out", o]));
+        assert!(e.contains("bad.csv"), "{e}");
+        // an input without command columns
+        let no_cmd = dir.join("nocmd.csv");
+        std::fs::write(&no_cmd, "time_s\n0.0\n0.5\n").unwrap();
+        let e = err(args(&["--input", no_cmd.to_str().unwrap(), "--out", o]));
+        assert!(e.contains("no command columns"), "{e}");
+        // a plant config with an unknown field and one with a value out of range
+        let cfg1 = dir.join("unknown.toml");
+        std::fs::write(&cfg1, "stall_band = 3\n").unwrap();
+        let e = err(args(&["--scenario", "hold", "--config", cfg1.to_str().unwrap(), "--out", o]));
+        assert!(e.contains("unknown.toml") && e.contains("stall_band"), "{e}");
+        let cfg2 = dir.join("range.toml");
+        std::fs::write(&cfg2, "[integration]\nsubsteps = 0\n").unwrap();
+        let e = err(args(&["--scenario", "hold", "--config", cfg2.to_str().unwrap(), "--out", o]));
+        assert!(e.contains("substeps"), "{e}");
+        // bad effects spec, plant, regulator, duration, scenario
+        let e = err(args(&["--scenario", "hold", "--effects", "frction", "--out", o]));
+        assert!(e.contains("frction"), "{e}");
+        let e = err(args(&["--scenario", "hold", "--plant", "medium", "--out", o]));
+        assert!(e.contains("medium"), "{e}");
+        let e = err(args(&["--scenario", "hold", "--regulator", "magic", "--out", o]));
+        assert!(e.contains("magic"), "{e}");
+        let e = err(args(&["--scenario", "hold", "--duration", "NaN", "--out", o]));
+        assert!(e.contains("--duration"), "{e}");
+        let e = err(args(&["--scenario", "nope", "--out", o]));
+        assert!(e.contains("unknown scenario `nope`"), "{e}");
+        // dig: a broken soil file
+        let soil = dir.join("soil.toml");
+        std::fs::write(&soil, "[impedance]\nstiffness_n_per_m = -5.0\n").unwrap();
+        let e = err(args(&["--scenario", "dig", "--soil", soil.to_str().unwrap(), "--out", o]));
+        assert!(e.contains("soil.toml") && e.contains("stiffness"), "{e}");
+        let e = err(args(&["--scenario", "dig", "--duration=-1", "--out", o]));
+        assert!(e.contains("--duration"), "{e}");
+        let _ = std::fs::remove_dir_all(&dir);
+    }
 }
