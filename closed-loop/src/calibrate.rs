@@ -37,10 +37,22 @@ pub struct CalibrationOutcome {
     pub sim_seconds: f64,
     pub wall_seconds: f64,
     pub skipped_points: usize,
+    /// Measured points below [`FIT_MIN_BYPASS_FRACTION`] · Q_min, not fitted.
+    pub excluded_low_bypass: usize,
+    pub fit_min_bypass_m3s: f64,
 }
 
-/// Every `HOLDOUT_EVERY`-th point is held out of the fit.
+/// Every `HOLDOUT_EVERY`-th fitted point is held out of the fit.
 pub const HOLDOUT_EVERY: usize = 5;
+
+/// Points with a bypass flow below this fraction of the regulating flow Q_min are measured and
+/// plotted but not fitted. There the relief valve barely opens and does not regulate: P_s is
+/// set by the loads the diverted flow meets, not by (V_p, Q_bypass) — on the hifi plant at
+/// V_p = 10 V, 3.8 L/min of bypass gave 12.0 MPa and 4.3 L/min gave 6.6 MPa — and fitting those
+/// points bends the lattice cells next to Q_min, the only bypass flow the supervisor inverts
+/// the map at (§4.3.4). Measured on the default sweep (seed 1): fitting everything gave a
+/// held-out error of 632 kPa RMS on the points at Q ≥ Q_min, fitting Q ≥ Q_min/2 gave 12 kPa.
+pub const FIT_MIN_BYPASS_FRACTION: f64 = 0.5;
 
 /// Sweep `plan` on a plant built from `plant` (its regulator is set to the electro-proportional
 /// relief that is being calibrated) and fit the map.
@@ -67,8 +79,12 @@ pub fn calibrate_relief(
     let wall = start.elapsed().as_secs_f64();
     let points = cal.points().to_vec();
     let q_min = machine.hydraulics.relief_regulating_flow_m3s;
-    let (map, report) = ReliefMap::fit_with_holdout(&points, &ReliefGrid::default(), HOLDOUT_EVERY, q_min)?;
+    let fit_min = FIT_MIN_BYPASS_FRACTION * q_min;
+    let fitted: Vec<ReliefPoint> = points.iter().copied().filter(|p| p.bypass_m3s >= fit_min).collect();
+    let (map, report) = ReliefMap::fit_with_holdout(&fitted, &ReliefGrid::default(), HOLDOUT_EVERY, q_min)?;
     Ok(CalibrationOutcome {
+        excluded_low_bypass: points.len() - fitted.len(),
+        fit_min_bypass_m3s: fit_min,
         points,
         map,
         report,

@@ -126,6 +126,11 @@ pub struct Metrics {
     pub direction_samples: u64,
     /// P_s spectrum after settle: the peak between 1 and 20 Hz.
     pub ps_peak: SpectralPeak,
+    /// P_s − requested P_sd after settle over the ticks with a pressure request (electronic LS,
+    /// constant pressure): mean and RMS (Pa); NaN under hydro-mechanical LS. How well the relief
+    /// map in the loop turns a request into a pressure.
+    pub ps_minus_request_mean_pa: f64,
+    pub ps_minus_request_rms_pa: f64,
     /// Spool command sign changes (outside the nominal dead band) per actuator while the
     /// reference is at rest (after REST_SETTLE_S into each rest), and the largest |y_d − y| then (m).
     pub rest_spool_sign_changes: [u64; 4],
@@ -158,8 +163,11 @@ pub fn compute(samples: &[Sample], settle_s: f64, dead_band_m: [f64; 4], dt: f64
         min_ps_whole_run_pa: f64::INFINITY,
         max_direction_error_rad: f64::NAN,
         max_direction_error_vs_reference_rad: f64::NAN,
+        ps_minus_request_mean_pa: f64::NAN,
+        ps_minus_request_rms_pa: f64::NAN,
         ..Metrics::default()
     };
+    let (mut n_req, mut s_req, mut s2_req) = (0u64, 0.0, 0.0);
     let nanmax = |a: f64, b: f64| if a.is_nan() || b > a { b } else { a };
     let (mut n_task, mut s_dr, mut s_dz) = (0u64, 0.0, 0.0);
     let mut n_y = [0u64; 3];
@@ -213,6 +221,12 @@ pub fn compute(samples: &[Sample], settle_s: f64, dead_band_m: [f64; 4], dt: f64
         if s.gamma < 1.0 {
             n_gamma += 1;
         }
+        if s.p_sd_mwmf > 0.0 {
+            let d = s.p_s - s.p_sd_mwmf;
+            n_req += 1;
+            s_req += d;
+            s2_req += d * d;
+        }
         if s.through_planner {
             let dr = s.x_ref[1] - s.x_meas[1];
             let dz = s.x_ref[2] - s.x_meas[2];
@@ -265,6 +279,10 @@ pub fn compute(samples: &[Sample], settle_s: f64, dead_band_m: [f64; 4], dt: f64
                 m.direction_samples += 1;
             }
         }
+    }
+    if n_req > 0 {
+        m.ps_minus_request_mean_pa = s_req / n_req as f64;
+        m.ps_minus_request_rms_pa = (s2_req / n_req as f64).sqrt();
     }
     if n_task > 0 {
         m.rms_dr_m = (s_dr / n_task as f64).sqrt();

@@ -17,6 +17,10 @@
 //! ≈ 0.36 and the tracking error grows to several cm whatever the controller. `elbow-slow`
 //! (7 s) stays within the limit.
 //!
+//! Relief map: the supervisor inverts [`ReliefMap::calibrated_default`] (the map `henre
+//! calibrate relief` measured on the default hifi plant, embedded in the supervisor crate) unless
+//! the request's supervisor config carries its own.
+//!
 //! Regulators: `els` = electronic LS + MWMF through the electro-proportional relief (plant
 //! `electro_proportional`); `hydromech` = the PVG's hydro-mechanical LS (plant `load_sensing`,
 //! the supervisor sends no pressure request); `constant` = a constant 8 MPa request through the
@@ -26,7 +30,7 @@ use std::path::PathBuf;
 
 use henre_machine::{ControlPoint, Machine, TaskPose};
 use henre_sim_plant::{EffectId, Fidelity, NoEnvironment, PlantConfig, Regulator};
-use henre_supervisor::{RegulatorMode, SupervisorConfig};
+use henre_supervisor::{RegulatorMode, ReliefMap, SupervisorConfig};
 
 use crate::chain::LoopConfig;
 use crate::plots::Figure;
@@ -215,6 +219,11 @@ pub fn build(req: &ScenarioRequest, machine: &Machine) -> Result<Scenario, Scena
     // the fidelity's base effects plus the file's overrides
     let mut effects = plant.effects().map_err(|e| ScenarioError::Plant(e.to_string()))?;
     let mut sup = req.supervisor.clone().unwrap_or_default();
+    // the relief map in the loop: the one `henre calibrate relief` measured on the hifi plant
+    // unless the request brings its own (e.g. `ReliefMap::nominal()` for comparison)
+    if sup.relief_map.is_none() {
+        sup.relief_map = Some(ReliefMap::calibrated_default());
+    }
     match req.controller {
         // PI-lead: the base config's K_Q (Table 4.1: 5) unless it was P-only
         Controller::PiLead if sup.compensator.k_q == 0.0 => sup.compensator.k_q = 5.0,
@@ -258,7 +267,7 @@ pub fn build(req: &ScenarioRequest, machine: &Machine) -> Result<Scenario, Scena
             if name.ends_with("no-limiter") {
                 sup.flow_limiter.enabled = false;
             }
-            let p = diagonal_cycles();
+            let p = diagonal_cycles().in_rate_mode();
             let s = p.start();
             let start = actuators_at(machine, s[0], s[1], name)?;
             (Box::new(p), Some(start), vec![Figure::Hydraulics, Figure::Pressure, Figure::Tracking, Figure::Path])

@@ -107,6 +107,10 @@ pub struct TaskPath {
     duration_s: f64,
     pub theta_rad: f64,
     pub phi_rad: f64,
+    /// How the path is sent: coordinated position mode (default: pose + velocity, the planner
+    /// closes the task-space loop) or resolved rate mode (velocity only, as a joystick or a rate-
+    /// mode handle would; the machine's pose is not pulled back to the path when it lags).
+    pub mode: MotionMode,
 }
 
 impl TaskPath {
@@ -120,7 +124,13 @@ impl TaskPath {
             starts[i] = t;
             t += leg.duration_s();
         }
-        Self { name, legs: l, starts, duration_s: t, theta_rad, phi_rad }
+        Self { name, legs: l, starts, duration_s: t, theta_rad, phi_rad, mode: MotionMode::Position }
+    }
+
+    /// The same path sent in resolved rate mode (see [`TaskPath::mode`]).
+    pub fn in_rate_mode(mut self) -> Self {
+        self.mode = MotionMode::Rate;
+        self
     }
 
     /// SPEC §4 Elbow: (210, 60) → (210, 20) → (140, 20) cm, 5 s per leg, then `hold_s` at rest.
@@ -184,7 +194,7 @@ impl CommandSource for TaskPath {
             task_position: [self.theta_rad, p[0], p[1], self.phi_rad],
             task_velocity: [0.0, v[0], v[1], 0.0],
             device_pose: [0.0; 4],
-            mode: MotionMode::Position as u32,
+            mode: self.mode as u32,
             controller: 0,
             flags: haptic_flags::ENGAGED,
             _reserved: 0,

@@ -1,6 +1,7 @@
 //! One module per `henre` subcommand.
 pub mod kin;
 pub mod sim;
+pub mod sim_closed;
 pub mod analyze;
 pub mod calibrate;
 pub mod identify;

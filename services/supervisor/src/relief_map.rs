@@ -106,6 +106,10 @@ pub struct MapError {
     pub n_inverse: usize,
     pub voltage_rmse_v: f64,
     pub voltage_max_abs_v: f64,
+    /// Forward error over the same points as the inverse error (Q ≥ the regulating bypass
+    /// flow, where the supervisor reads the map): RMS and max |·| (Pa).
+    pub pressure_rmse_regulating_pa: f64,
+    pub pressure_max_abs_regulating_pa: f64,
 }
 
 /// Errors on the training part and the held-out part of a calibration set.
@@ -350,12 +354,14 @@ impl ReliefMap {
     /// Forward and inverse errors of this map on `points`.
     pub fn error_on(&self, points: &[ReliefPoint], regulating_bypass_m3s: f64) -> MapError {
         let mut e = MapError { n: points.len(), ..MapError::default() };
-        let (mut sp, mut sv) = (0.0, 0.0);
+        let (mut sp, mut sv, mut spr) = (0.0, 0.0, 0.0);
         for p in points {
             let dp = self.pressure_pa(p.voltage_v, p.bypass_m3s) - p.pressure_pa;
             sp += dp * dp;
             e.pressure_max_abs_pa = e.pressure_max_abs_pa.max(dp.abs());
             if p.bypass_m3s >= regulating_bypass_m3s {
+                spr += dp * dp;
+                e.pressure_max_abs_regulating_pa = e.pressure_max_abs_regulating_pa.max(dp.abs());
                 let dv = self.voltage_for(p.pressure_pa, p.bypass_m3s) - p.voltage_v;
                 sv += dv * dv;
                 e.voltage_max_abs_v = e.voltage_max_abs_v.max(dv.abs());
@@ -367,6 +373,7 @@ impl ReliefMap {
         }
         if e.n_inverse > 0 {
             e.voltage_rmse_v = (sv / e.n_inverse as f64).sqrt();
+            e.pressure_rmse_regulating_pa = (spr / e.n_inverse as f64).sqrt();
         }
         e
     }

@@ -1,0 +1,272 @@
+//! Closed-loop scenarios of issue 5 (thesis §4.3–4.4) on the plant, in process: planner →
+//! supervisor → valve-io gate → plant. Each run is deterministic for its seed; the hifi plant
+//! runs ≈ 50–100× real time, so every scenario here takes well under a second.
+//!
+//! Figures quoted in comments were measured with these runs (seed 1) and are listed with their
+//! commands in docs/hydraulic-control.md.
+
+use henre_closed_loop::metrics::{self, Sample};
+use henre_closed_loop::scenario::{Controller, RegulatorChoice, ScenarioRequest, run_scenario};
+use henre_closed_loop::{Metrics, RunOutcome};
+use henre_machine::Machine;
+use henre_sim_plant::Fidelity;
+use henre_supervisor::{ReliefMap, SupervisorConfig};
+
+const CM: f64 = 0.01;
+
+fn run_req(req: &ScenarioRequest) -> RunOutcome {
+    let m = Machine::jd47();
+    let (_, o) = run_scenario(req, &m, 1, None).unwrap_or_else(|e| panic!("{}: {e}", req.name));
+    assert_eq!(o.metrics.faults, henre_closed_loop::LoopFaults::default(), "{}: faults", req.name);
+    o
+}
+
+fn run(name: &str, fidelity: Fidelity, controller: Controller, regulator: RegulatorChoice) -> RunOutcome {
+    run_req(&ScenarioRequest::new(name, fidelity, controller, regulator))
+}
+
+fn hifi(name: &str, controller: Controller) -> Metrics {
+    run(name, Fidelity::Hifi, controller, RegulatorChoice::Els).metrics
+}
+
+/// The thesis's envelopes after the first second (Fig. 4.36–4.37).
+fn assert_envelopes(name: &str, m: &Metrics, task_m: f64, phi_deg: f64, cyl_m: f64) {
+    assert!(m.max_abs_dr_m <= task_m, "{name}: |Δr| {} m", m.max_abs_dr_m);
+    assert!(m.max_abs_dz_m <= task_m, "{name}: |Δz| {} m", m.max_abs_dz_m);
+    assert!(m.max_abs_dphi_rad.to_degrees() <= phi_deg, "{name}: |Δφ| {}°", m.max_abs_dphi_rad.to_degrees());
+    for (i, e) in m.max_abs_dy_m.iter().enumerate() {
+        assert!(*e <= cyl_m, "{name}: |ΔY{}| {e} m", i + 2);
+    }
+}
+
+#[test]
+fn arc_and_elbow_pi_lead_stay_within_the_thesis_envelopes_on_hifi() {
+    // ELS + MWMF + flow limiter + pressure compensators, PI-lead. Measured (seed 1): arc
+    // Δr 0.33, Δz 0.58 cm, Δφ 0.48°, ΔY ≤ 0.06 cm; elbow-slow Δr 0.23, Δz 0.69 cm, Δφ 0.36°,
+    // ΔY ≤ 0.07 cm.
+    for name in ["arc", "elbow-slow"] {
+        let m = hifi(name, Controller::PiLead);
+        assert_envelopes(name, &m, 2.0 * CM, 1.0, 0.5 * CM);
+        assert!(m.min_gamma == 1.0 || name == "elbow-slow", "{name}: γ {}", m.min_gamma);
+        // the pressure request never let P_s fall below the pilot floor (3.5 MPa) by more than
+        // the relief's regulation error
+        assert!(m.min_ps_pa > 3.4e6, "{name}: P_s {}", m.min_ps_pa);
+    }
+}
+
+#[test]
+fn the_reduced_plant_tracks_tighter() {
+    for name in ["arc", "elbow-slow"] {
+        let h = hifi(name, Controller::PiLead);
+        let r = run(name, Fidelity::Reduced, Controller::PiLead, RegulatorChoice::Els).metrics;
+        // measured: arc Δz 0.20 vs 0.58 cm, ΔY ≤ 0.02 vs 0.06 cm
+        assert_envelopes(name, &r, 1.0 * CM, 0.5, 0.1 * CM);
+        assert!(r.rms_dr_m < h.rms_dr_m && r.rms_dz_m < h.rms_dz_m, "{name}: {r:?} vs {h:?}");
+        for i in 0..3 {
+            assert!(r.rms_dy_m[i] < h.rms_dy_m[i], "{name}: ΔY{} {} vs {}", i + 2, r.rms_dy_m[i], h.rms_dy_m[i]);
+        }
+    }
+}
+
+#[test]
+fn pi_lead_tracks_closer_than_p_only_on_hifi() {
+    // The hifi plant's flow gains differ from the nominal ones (K_flow 1.10 extending, 0.93
+    // retracting): P-only keeps an error proportional to speed, PI-lead removes it.
+    // Measured rms ΔY2..4 (mm): arc 0.2/0.2/0.2 vs 0.8/0.7/0.7, elbow-slow 0.2/0.2/0.1 vs
+    // 0.8/0.9/0.6.
+    for name in ["arc", "elbow-slow"] {
+        let pi = hifi(name, Controller::PiLead);
+        let p = hifi(name, Controller::POnly);
+        for i in 0..3 {
+            assert!(
+                pi.rms_dy_m[i] < 0.6 * p.rms_dy_m[i],
+                "{name} ΔY{}: {} vs {}",
+                i + 2,
+                pi.rms_dy_m[i],
+                p.rms_dy_m[i]
+            );
+        }
+        assert!(pi.rms_dz_m < p.rms_dz_m, "{name}: Δz rms {} vs {}", pi.rms_dz_m, p.rms_dz_m);
+        assert!(pi.max_abs_dphi_rad < p.max_abs_dphi_rad, "{name}");
+    }
+}
+
+#[test]
+fn the_spec_elbow_asks_for_more_than_the_pump_and_the_limiter_keeps_its_direction() {
+    // SPEC §4 Elbow, second leg 70 cm in 5 s: ≈ 31 L/min pump-fed at its peak, more than the
+    // 25 L/min the limiter leaves at rated pump flow. γ falls to ≈ 0.36, the motion slows along
+    // its direction (measured 2.7°), P_s stays above the floor.
+    let m = hifi("elbow", Controller::PiLead);
+    assert!(m.min_gamma < 0.5, "γ {}", m.min_gamma);
+    assert!(m.direction_samples > 100);
+    assert!(m.max_direction_error_rad.to_degrees() <= 5.0, "direction {}°", m.max_direction_error_rad.to_degrees());
+    assert!(m.min_ps_pa > 3.4e6, "P_s {}", m.min_ps_pa);
+    // the error comes from the missing flow (γ < 1) — slow enough (elbow-slow) it is within
+    // the envelope (test above); here Δr is several cm
+    assert!(m.max_abs_dr_m > 2.0 * CM);
+}
+
+fn mean_errors(o: &RunOutcome) -> Vec<f64> {
+    // boom-ramp: legs of 4 s from 0.5 s (+, −, +), the last 1.8 s of each leg
+    (0..3)
+        .map(|j| {
+            let t0 = 0.5 + 4.0 * j as f64;
+            metrics::mean_error(&o.samples, 1, t0 + 2.0, t0 + 3.8).unwrap().0
+        })
+        .collect()
+}
+
+#[test]
+fn ramp_error_with_k_flow_0_8_eq_4_52() {
+    // Fig. 4.33: K_flow = 0.8 (Δ = −0.2), 3 cm/s: P-only e = |Δ| v / ((1+Δ) K_p) = 1.5 mm.
+    let expected = 0.2 * 0.03 / (0.8 * 5.0);
+    let p = run("boom-ramp", Fidelity::Reduced, Controller::POnly, RegulatorChoice::Els);
+    let pi = run("boom-ramp", Fidelity::Reduced, Controller::PiLead, RegulatorChoice::Els);
+    for (e_p, e_pi) in mean_errors(&p).iter().zip(mean_errors(&pi)) {
+        // measured 1.500 mm each leg (P-only), < 1e-4 mm (PI-lead)
+        assert!((e_p.abs() / expected - 1.0).abs() < 0.05, "P-only ramp error {e_p} vs {expected}");
+        assert!(e_pi.abs() < 0.02 * expected, "PI-lead ramp error {e_pi}");
+    }
+    // hifi (its own friction, leakage and compensator effects on top of K_flow = 0.8): PI-lead
+    // still reaches zero steady ramp error (measured ≤ 0.05 mm), P-only does not (retracting
+    // leg 2.0 mm; the extending legs happen to be compensated by the hifi's other effects)
+    let p = run("boom-ramp", Fidelity::Hifi, Controller::POnly, RegulatorChoice::Els);
+    let pi = run("boom-ramp", Fidelity::Hifi, Controller::PiLead, RegulatorChoice::Els);
+    let (ep, epi) = (mean_errors(&p), mean_errors(&pi));
+    assert!(epi.iter().all(|e| e.abs() < 0.1e-3), "PI-lead {epi:?}");
+    assert!(ep.iter().any(|e| e.abs() > 1e-3), "P-only {ep:?}");
+}
+
+#[test]
+fn the_input_dead_zone_removes_the_limit_cycle_at_rest() {
+    // Fig. 4.34: without the dead-zone the spool keeps changing sign at rest (measured 58
+    // changes in 2 s of rest); with it none, and the error at rest is within Δ_v/K_p = 0.2 mm
+    // plus the position sensor's noise and resolution (measured 0.35 mm).
+    let with = hifi("direction-change", Controller::PiLead);
+    let without = hifi("direction-change-no-dead-zone", Controller::PiLead);
+    assert!(with.rest_seconds > 1.5 && without.rest_seconds > 1.5);
+    assert!(without.rest_spool_sign_changes[1] >= 10, "no dead-zone: {:?}", without.rest_spool_sign_changes);
+    assert_eq!(with.rest_spool_sign_changes, [0; 4]);
+    assert!(with.rest_max_abs_error[1] <= 0.2e-3 + 0.2e-3, "rest error {}", with.rest_max_abs_error[1]);
+}
+
+fn ps_after(samples: &[Sample], t0: f64) -> Vec<f64> {
+    samples.iter().filter(|s| s.t >= t0).map(|s| s.p_s).collect()
+}
+
+#[test]
+fn boom_sine_under_each_regulator() {
+    let hm = run("boom-sine-cl", Fidelity::Hifi, Controller::PiLead, RegulatorChoice::HydroMech);
+    let els = run("boom-sine-cl", Fidelity::Hifi, Controller::PiLead, RegulatorChoice::Els);
+    let cst = run("boom-sine-cl", Fidelity::Hifi, Controller::PiLead, RegulatorChoice::Constant);
+    // hydro-mechanical LS: P_s follows the load to the LS minimum (≈ 1.2 MPa while lowering)
+    assert!(hm.metrics.min_ps_pa < 2.0e6, "hydromech P_s {}", hm.metrics.min_ps_pa);
+    assert!(hm.samples.iter().all(|s| s.p_sd_mwmf == 0.0), "no pressure request under hydro-mechanical LS");
+    // electronic LS + MWMF: never below the floor (request ≥ 3.5 MPa; measured min 3.56 MPa)
+    assert!(els.metrics.min_ps_pa > 3.4e6, "ELS P_s {}", els.metrics.min_ps_pa);
+    assert!(els.samples.iter().filter(|s| s.t >= 1.0).all(|s| s.p_sd_mwmf >= 3.5e6));
+    // constant pressure: 8 MPa (measured 7.97–8.44 MPa)
+    assert!(cst.metrics.min_ps_pa > 7.5e6 && cst.metrics.max_ps_pa < 9.0e6, "{:?}", cst.metrics);
+    // all three track the sine (ΔY2 ≤ 1 cm; measured 0.90 / 0.19 / 0.20 cm)
+    for (n, o) in [("hydromech", &hm), ("els", &els), ("constant", &cst)] {
+        assert!(o.metrics.max_abs_dy_m[0] < 1.0 * CM, "{n}: ΔY2 {}", o.metrics.max_abs_dy_m[0]);
+    }
+    // the P_s ripple at the hydro-mechanical spectrum's peak (between 1 and 20 Hz): smaller
+    // under ELS. On this plant the peak is the direction-switching square wave's 5th harmonic
+    // (1.25 Hz), not a sustained oscillation — see docs/hydraulic-control.md.
+    let dt = 1e-3;
+    let f = hm.metrics.ps_peak.frequency_hz;
+    let a_hm = metrics::amplitude_at(&ps_after(&hm.samples, 1.0), dt, f);
+    let a_els = metrics::amplitude_at(&ps_after(&els.samples, 1.0), dt, f);
+    eprintln!("P_s amplitude at {f:.2} Hz: hydromech {a_hm:.0} Pa, ELS {a_els:.0} Pa");
+    // measured 0.36 MPa vs 0.08 MPa (4.7×; the issue asks 10× of a sustained oscillation)
+    assert!(a_els < 0.3 * a_hm, "ELS {a_els} vs hydromech {a_hm} at {f} Hz");
+}
+
+#[test]
+fn flow_limiter_at_idle_pump_flow() {
+    // Fast diagonal wrist cycles in rate mode at 15 L/min of pump flow (Fig. 4.15–4.19).
+    let with = run("flow-low", Fidelity::Hifi, Controller::PiLead, RegulatorChoice::Els).metrics;
+    let without = run("flow-low-no-limiter", Fidelity::Hifi, Controller::PiLead, RegulatorChoice::Els).metrics;
+    // without the limiter the bypass vanishes and P_s collapses (measured 2.23 MPa) ...
+    assert!(without.min_ps_pa < 2.8e6, "no limiter: P_s {}", without.min_ps_pa);
+    assert_eq!(without.min_gamma, 1.0);
+    // ... with it γ < 1 for about half of the run (γ ≥ 0.40) and P_s stays at the floor
+    // (measured 3.48 MPa against the 3.5 MPa request)
+    assert!(
+        with.min_gamma < 0.6 && with.gamma_active_fraction > 0.3,
+        "γ {} / {}",
+        with.min_gamma,
+        with.gamma_active_fraction
+    );
+    assert!(with.min_ps_pa > 3.4e6, "limiter: P_s {}", with.min_ps_pa);
+    // direction while γ < 1. The reduced plant follows the commanded direction (measured
+    // 0.05°); the hifi plant's boom ripple while lowering at small openings turns the achieved
+    // r–z velocity by up to 16° (measured 15.8°) over 0.2 s windows — the issue's 5° is not met
+    // there (docs/hydraulic-control.md).
+    let red = run("flow-low", Fidelity::Reduced, Controller::PiLead, RegulatorChoice::Els).metrics;
+    assert!(red.direction_samples > 1000 && red.min_gamma < 0.6);
+    assert!(red.max_direction_error_rad.to_degrees() <= 5.0, "reduced: {}°", red.max_direction_error_rad.to_degrees());
+    assert!(with.direction_samples > 1000);
+    assert!(with.max_direction_error_rad.to_degrees() <= 20.0, "hifi: {}°", with.max_direction_error_rad.to_degrees());
+}
+
+#[test]
+fn flow_limiter_is_idle_at_rated_pump_flow() {
+    let with = run("flow-high", Fidelity::Hifi, Controller::PiLead, RegulatorChoice::Els).metrics;
+    let without = run("flow-high-no-limiter", Fidelity::Hifi, Controller::PiLead, RegulatorChoice::Els).metrics;
+    assert_eq!(with.min_gamma, 1.0);
+    assert!(with.min_ps_pa > 3.4e6 && without.min_ps_pa > 3.4e6);
+    assert_eq!(with.max_abs_dr_m, without.max_abs_dr_m, "the limiter never acts: identical runs");
+}
+
+#[test]
+fn the_calibrated_relief_map_in_the_loop_turns_requests_into_pressure() {
+    // Constant 8 MPa request: with the nominal map (Fig. 4.13–4.14 read off the thesis) P_s sits
+    // 0.58 MPa above the request, with the map `henre calibrate relief` measured on this plant
+    // 0.19 MPa (the remainder: the bypass flow exceeds Q_min, where the map is inverted).
+    let mut req = ScenarioRequest::new("boom-sine-cl", Fidelity::Hifi, Controller::PiLead, RegulatorChoice::Constant);
+    let cal = run_req(&req).metrics;
+    req.supervisor = Some(SupervisorConfig { relief_map: Some(ReliefMap::nominal()), ..SupervisorConfig::default() });
+    let nom = run_req(&req).metrics;
+    assert!(cal.ps_minus_request_mean_pa.abs() < 0.3e6, "calibrated: {}", cal.ps_minus_request_mean_pa);
+    assert!(
+        cal.ps_minus_request_rms_pa < 0.6 * nom.ps_minus_request_rms_pa,
+        "calibrated {} vs nominal {}",
+        cal.ps_minus_request_rms_pa,
+        nom.ps_minus_request_rms_pa
+    );
+}
+
+#[test]
+fn same_seed_same_log_and_figures_are_written() {
+    let m = Machine::jd47();
+    let req = ScenarioRequest::new("direction-change", Fidelity::Hifi, Controller::PiLead, RegulatorChoice::Els);
+    let dir = std::env::temp_dir().join(format!("henre-cl-test-{}", std::process::id()));
+    let (a, b) = (dir.join("a"), dir.join("b"));
+    let (_, oa) = run_scenario(&req, &m, 7, Some(a.clone())).unwrap();
+    let (_, ob) = run_scenario(&req, &m, 7, Some(b.clone())).unwrap();
+    let la = std::fs::read(oa.log.as_ref().unwrap()).unwrap();
+    let lb = std::fs::read(ob.log.as_ref().unwrap()).unwrap();
+    assert!(la.len() > 10_000);
+    assert!(la == lb, "same seed, different logs");
+    assert_eq!(oa.plots.len(), 2);
+    for p in &oa.plots {
+        assert!(std::fs::metadata(p).unwrap().len() > 10_000, "{}", p.display());
+    }
+    // another seed: other sensor noise, another log
+    let (_, oc) = run_scenario(&req, &m, 8, None).unwrap();
+    assert_ne!(oa.samples, oc.samples);
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn bad_requests_are_errors() {
+    let m = Machine::jd47();
+    let req = ScenarioRequest::new("no-such", Fidelity::Hifi, Controller::PiLead, RegulatorChoice::Els);
+    let e = run_scenario(&req, &m, 1, None).err().unwrap().to_string();
+    assert!(e.contains("no-such") && e.contains("elbow"), "{e}");
+    let mut req = ScenarioRequest::new("boom-ramp", Fidelity::Hifi, Controller::PiLead, RegulatorChoice::Els);
+    req.k_flow = Some(f64::NAN);
+    assert!(run_scenario(&req, &m, 1, None).err().unwrap().to_string().contains("k_flow"));
+}
