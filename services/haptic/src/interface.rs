@@ -289,7 +289,8 @@ impl HapticInterface {
         if !self.cfg.display.swing_force || (self.cfg.swing_rate && self.cfg.mode == ModeName::Position) {
             task_force[0] = 0.0;
         }
-        let mut f = if sample.task_space { [task_force[1], task_force[2], task_force[0]] } else { self.mapping.device_force(&task_force) };
+        // the device frame of the mapping's axes, divided by s_f (a scripted device records it)
+        let mut f = self.mapping.device_force(&task_force);
         if !sample.task_space {
             // centring spring in rate mode (all axes) or on the swing axis in swing-rate mode
             let k = self.cfg.mapping.centering_stiffness_n_per_m;
