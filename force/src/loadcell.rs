@@ -116,6 +116,38 @@ impl LoadCell {
     }
 }
 
+/// Readings in the simulated plant's convention (`henre-sim-plant`: `[F_x, F_y]` the force of
+/// the bucket on the pin in the *stick* frame — x from O3 towards O2, y = x turned clockwise —
+/// and `F_GH` the link force, tension > 0, bucket inertia neglected) → the force of the bucket
+/// on the environment `[F_r, F_z]` (N), the bucket's static weight removed:
+/// the pin balance P = F_GH u_GH + A (0, −m4 g) + A W_env solved for W_env (the environment's
+/// force on the bucket), F_e = −W_env; A is the stick-frame reflection
+/// `[[−c23, −s23], [−s23, c23]]` (A⁻¹ = A).
+/// `None` if the linkage cannot assemble or a reading is not finite.
+impl LoadCell {
+    pub fn stick_frame_force(&self, joints: &[f64; 4], readings: &[f64; 3]) -> Option<[f64; 2]> {
+        if !readings.iter().all(|v| v.is_finite()) {
+            return None;
+        }
+        let pins = self.machine.bucket_linkage().pins(joints[3])?;
+        let (hx, hy) = (pins.h[0] - pins.g[0], pins.h[1] - pins.g[1]);
+        let n = hx.hypot(hy);
+        if !(n > 0.0) {
+            return None;
+        }
+        let (ux, uy) = (hx / n, hy / n);
+        let (s23, c23) = (joints[1] + joints[2]).sin_cos();
+        let [px, py, t] = *readings;
+        // environment's share of the pin reading, in the stick frame, then in r–z
+        let (ex, ey) = (px - t * ux, py - t * uy);
+        let w_r = -(ex * c23 + ey * s23);
+        let w_z = -ex * s23 + ey * c23;
+        let weight = self.machine.links[3].mass_kg * GRAVITY_M_S2;
+        // (w_r, w_z) is the environment's force on the bucket plus the weight; F_e is its negative
+        Some([-w_r, -(w_z + weight)])
+    }
+}
+
 /// Moves the moment of a planar wrench `[F_r, F_z, τ]` from point `from` to point `to` (r–z):
 /// τ_to = τ_from + (from − to) × F.
 #[inline]

@@ -34,7 +34,7 @@
 //! handle that is not engaged, or `MotionMode::Hold`, gives Hold without a fault. `step` never
 //! panics and never allocates.
 
-use henre_force::{BucketForceEstimator, ForceError, ForceParams, LoadCell, WrenchPoint};
+use henre_force::{BucketForceEstimator, ForceError, ForceParams, LoadCell};
 use henre_machine::{ControlPoint, GradientIk, Machine, TaskPose, wrap_angle};
 use henre_shared_types::{
     CylinderCommand, CylinderMode, HapticCommand, HapticFeedback, MotionMode, SampleHeader, SensorFrame, ServiceId,
@@ -303,25 +303,18 @@ impl Planner {
         self.trace.shaping_force = self.shaping_force(cell);
     }
 
-    /// F_e for shaping and feed-forward from the configured source.
+    /// F_e for shaping and feed-forward from the configured source. The load cell (readings in
+    /// the simulated plant's stick-frame convention, [`LoadCell::stick_frame_force`]) gives
+    /// F_r, F_z; τ_φ stays the pressure estimate's.
     fn shaping_force(&self, sensors_load_cell: Option<&[f64; 3]>) -> [f64; 3] {
-        if let Some(cell) = sensors_load_cell {
-            let q = self.trace.measured_joints;
-            if let Some(w) = self.load_cell.wrench(&q, cell) {
-                if w.iter().all(|v| v.is_finite()) {
-                    // the load cell reports at the wrist; shaping wants the configured point
-                    return match self.estimator.config().point {
-                        WrenchPoint::Wrist => w,
-                        WrenchPoint::Tip => {
-                            let wrist = self.machine.forward(&q, ControlPoint::Proximal);
-                            let tip = self.machine.forward(&q, ControlPoint::Distal);
-                            henre_force::loadcell::shift_moment(&w, [wrist.r, wrist.z], [tip.r, tip.z])
-                        }
-                    };
-                }
-            }
+        let est = self.trace.force_estimate;
+        if let Some(cell) = sensors_load_cell
+            && let Some(f) = self.load_cell.stick_frame_force(&self.trace.measured_joints, cell)
+            && f.iter().all(|v| v.is_finite())
+        {
+            return [f[0], f[1], est[2]];
         }
-        self.trace.force_estimate
+        est
     }
 
     /// Stage 6: the controller in force, v_dc = v_b + k_p (x_b − x_m) (Eq. 7.1) in (r, z, φ),

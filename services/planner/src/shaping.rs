@@ -43,7 +43,8 @@ pub enum ForceSource {
     /// The pressure-based estimate F̂_e (Eq. 5.36–5.38), computed every cycle.
     #[default]
     Pressure,
-    /// The bucket load cell (Eq. 5.39–5.43), if the frame flags it valid; else the estimate.
+    /// The bucket load cell for F_r, F_z (the simulated plant's stick-frame readings), τ_φ from the
+    /// estimate; the estimate alone when the frame does not flag the load cell valid.
     LoadCell,
 }
 

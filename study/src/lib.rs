@@ -1,0 +1,9 @@
+//! Studies of issue 7 that need the whole in-process chain (`henre-closed-loop`) together with
+//! the force crate, the soil and the simulated operator: kept out of the libraries they use so
+//! that none of those depends on the plant or on each other.
+//!
+//! | module | what | thesis |
+//! |---|---|---|
+//! | [`identify`] | identification runs on a plant, sequential/concurrent LLS vs truth, F̂_e vs load cell while digging | Ch. 5, Tables 5.1–5.2, Fig. 5.7–5.8 |
+
+pub mod identify;
