@@ -116,7 +116,11 @@ fn main() {
         best.0, best.1, best.2
     );
     println!(
-        "req mean {:.3} rms {:.3} MPa; dr {:.4} dz {:.4} dphi {:.4} dy {:.4?} rms_dy {:.4?} ps [{:.2} {:.2}] whole {:.2} gmin {:.3} gfrac {:.3} dir {:.3} dirref {:.3} peak {:?} rest_sc {:?} rest_err {:.5?} faults {:?} rtf {:.0}",
+        "dir_p95 {:.2} dir_unlim {:.2} p95 {:.2} n {}; req mean {:.3} rms {:.3} MPa; dr {:.4} dz {:.4} dphi {:.4} dy {:.4?} rms_dy {:.4?} ps [{:.2} {:.2}] whole {:.2} gmin {:.3} gfrac {:.3} dir {:.3} dirref {:.3} peak {:?} rest_sc {:?} rest_err {:.5?} faults {:?} rtf {:.0}",
+        x.p95_direction_error_rad.to_degrees(),
+        x.max_direction_error_unlimited_rad.to_degrees(),
+        x.p95_direction_error_unlimited_rad.to_degrees(),
+        x.direction_samples_unlimited,
         x.ps_minus_request_mean_pa * 1e-6,
         x.ps_minus_request_rms_pa * 1e-6,
         x.max_abs_dr_m,

@@ -124,6 +124,14 @@ pub struct Metrics {
     pub max_direction_error_rad: f64,
     pub max_direction_error_vs_reference_rad: f64,
     pub direction_samples: u64,
+    /// 95th percentile of the direction error samples while γ < 1 (rad; NaN if none).
+    pub p95_direction_error_rad: f64,
+    /// The same direction error over the ticks with γ = 1 (the plant's own direction error
+    /// without the limiter acting; starts from rest count here too): max, 95th percentile and
+    /// count — the baseline the limited motion compares with.
+    pub max_direction_error_unlimited_rad: f64,
+    pub p95_direction_error_unlimited_rad: f64,
+    pub direction_samples_unlimited: u64,
     /// P_s spectrum after settle: the peak between 1 and 20 Hz.
     pub ps_peak: SpectralPeak,
     /// P_s − requested P_sd after settle over the ticks with a pressure request (electronic LS,
@@ -163,11 +171,15 @@ pub fn compute(samples: &[Sample], settle_s: f64, dead_band_m: [f64; 4], dt: f64
         min_ps_whole_run_pa: f64::INFINITY,
         max_direction_error_rad: f64::NAN,
         max_direction_error_vs_reference_rad: f64::NAN,
+        max_direction_error_unlimited_rad: f64::NAN,
+        p95_direction_error_rad: f64::NAN,
+        p95_direction_error_unlimited_rad: f64::NAN,
         ps_minus_request_mean_pa: f64::NAN,
         ps_minus_request_rms_pa: f64::NAN,
         ..Metrics::default()
     };
     let (mut n_req, mut s_req, mut s2_req) = (0u64, 0.0, 0.0);
+    let (mut dir_limited, mut dir_unlimited) = (Vec::new(), Vec::new());
     let nanmax = |a: f64, b: f64| if a.is_nan() || b > a { b } else { a };
     let (mut n_task, mut s_dr, mut s_dz) = (0u64, 0.0, 0.0);
     let mut n_y = [0u64; 3];
@@ -252,7 +264,7 @@ pub fn compute(samples: &[Sample], settle_s: f64, dead_band_m: [f64; 4], dt: f64
             let past = samples[idx - steady_ticks].v_cmd_rz;
             past[0].hypot(past[1]) > 0.01 && ang(past, s.v_cmd_rz) < 5f64.to_radians()
         };
-        if s.gamma < 1.0 && steady {
+        if steady {
             // directions of the motion over the last DIRECTION_STEADY_S (mean velocities), so
             // that the ripple of a slow cylinder does not count as a change of direction
             let window = &samples[idx + 1 - steady_ticks..=idx];
@@ -270,8 +282,15 @@ pub fn compute(samples: &[Sample], settle_s: f64, dead_band_m: [f64; 4], dt: f64
             let v_ref = mean(&|w| w.v_ref_rz);
             let ach = v_ach[0].hypot(v_ach[1]);
             let cmd = v_cmd[0].hypot(v_cmd[1]);
-            if ach > 0.01 && cmd > 0.01 {
-                m.max_direction_error_rad = nanmax(m.max_direction_error_rad, ang(v_ach, v_cmd));
+            if ach > 0.01 && cmd > 0.01 && s.gamma >= 1.0 {
+                let e = ang(v_ach, v_cmd);
+                m.max_direction_error_unlimited_rad = nanmax(m.max_direction_error_unlimited_rad, e);
+                dir_unlimited.push(e);
+                m.direction_samples_unlimited += 1;
+            } else if ach > 0.01 && cmd > 0.01 {
+                let e = ang(v_ach, v_cmd);
+                m.max_direction_error_rad = nanmax(m.max_direction_error_rad, e);
+                dir_limited.push(e);
                 if v_ref[0].hypot(v_ref[1]) > 0.01 {
                     m.max_direction_error_vs_reference_rad =
                         nanmax(m.max_direction_error_vs_reference_rad, ang(v_ach, v_ref));
@@ -280,6 +299,8 @@ pub fn compute(samples: &[Sample], settle_s: f64, dead_band_m: [f64; 4], dt: f64
             }
         }
     }
+    m.p95_direction_error_rad = percentile(&mut dir_limited, 0.95);
+    m.p95_direction_error_unlimited_rad = percentile(&mut dir_unlimited, 0.95);
     if n_req > 0 {
         m.ps_minus_request_mean_pa = s_req / n_req as f64;
         m.ps_minus_request_rms_pa = (s2_req / n_req as f64).sqrt();
@@ -304,6 +325,16 @@ pub fn compute(samples: &[Sample], settle_s: f64, dead_band_m: [f64; 4], dt: f64
     m
 }
 
+/// The `q`-quantile (nearest rank) of `x` (sorted in place); NaN if empty.
+fn percentile(x: &mut [f64], q: f64) -> f64 {
+    if x.is_empty() {
+        return f64::NAN;
+    }
+    x.sort_by(f64::total_cmp);
+    let k = ((q * x.len() as f64).ceil() as usize).clamp(1, x.len()) - 1;
+    x[k]
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -316,6 +347,14 @@ mod tests {
         assert!(amplitude_at(&x, dt, 9.0) < 0.01);
         let p = spectral_peak(&x, dt, 1.0, 20.0, 0.05);
         assert!((p.frequency_hz - 4.0).abs() < 0.06 && (p.amplitude - 0.7).abs() < 0.01, "{p:?}");
+    }
+
+    #[test]
+    fn percentile_is_nearest_rank() {
+        let mut x = (1..=100).rev().map(f64::from).collect::<Vec<_>>();
+        assert_eq!(percentile(&mut x, 0.95), 95.0);
+        assert_eq!(percentile(&mut [3.0], 0.95), 3.0);
+        assert!(percentile(&mut [], 0.5).is_nan());
     }
 
     #[test]

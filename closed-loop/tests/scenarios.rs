@@ -200,15 +200,25 @@ fn flow_limiter_at_idle_pump_flow() {
         with.gamma_active_fraction
     );
     assert!(with.min_ps_pa > 3.4e6, "limiter: P_s {}", with.min_ps_pa);
-    // direction while γ < 1. The reduced plant follows the commanded direction (measured
-    // 0.05°); the hifi plant's boom ripple while lowering at small openings turns the achieved
-    // r–z velocity by up to 16° (measured 15.8°) over 0.2 s windows — the 5° is not met
-    // there (docs/hydraulic-control.md).
+    // direction while γ < 1 (0.2 s mean velocities, see `Metrics::max_direction_error_rad`).
+    // The reduced plant follows the commanded direction (measured max 0.05°). On the hifi plant
+    // the boom's velocity ripple while lowering turns the achieved r–z velocity (measured max
+    // 15.8°, 95th percentile 7.4°) — the 5° is not met there — but that is the plant's
+    // own rate-mode direction error, not the limiter's: the same cycles at rated pump flow
+    // (γ = 1 throughout) show a larger one (95th percentile 22.9°).
     let red = run("flow-low", Fidelity::Reduced, Controller::PiLead, RegulatorChoice::Els).metrics;
     assert!(red.direction_samples > 1000 && red.min_gamma < 0.6);
     assert!(red.max_direction_error_rad.to_degrees() <= 5.0, "reduced: {}°", red.max_direction_error_rad.to_degrees());
     assert!(with.direction_samples > 1000);
     assert!(with.max_direction_error_rad.to_degrees() <= 20.0, "hifi: {}°", with.max_direction_error_rad.to_degrees());
+    let high = run("flow-high", Fidelity::Hifi, Controller::PiLead, RegulatorChoice::Els).metrics;
+    assert!(high.direction_samples_unlimited > 10_000);
+    assert!(
+        with.p95_direction_error_rad <= high.p95_direction_error_unlimited_rad,
+        "limited {}° vs unlimited {}° (95th percentiles)",
+        with.p95_direction_error_rad.to_degrees(),
+        high.p95_direction_error_unlimited_rad.to_degrees()
+    );
 }
 
 #[test]
