@@ -39,9 +39,10 @@ impl Figure {
 
 const NAMES: [&str; 4] = ["swing", "boom", "stick", "bucket"];
 
-/// Actuators that were in position mode at some point.
+/// Cylinders (boom, stick, bucket) that were commanded (position or rate mode) at some point.
 fn moving(samples: &[Sample]) -> Vec<usize> {
-    (1..4).filter(|&i| samples.iter().any(|s| s.mode[i] == 1)).collect()
+    let hold = henre_shared_types::CylinderMode::Hold as u32;
+    (1..4).filter(|&i| samples.iter().any(|s| s.mode[i] != hold)).collect()
 }
 
 fn series(samples: &[Sample], every: usize, f: impl Fn(&Sample) -> f64) -> Vec<f64> {

@@ -280,3 +280,29 @@ fn bad_requests_are_errors() {
     req.k_flow = Some(f64::NAN);
     assert!(run_scenario(&req, &m, 1, None).err().unwrap().to_string().contains("k_flow"));
 }
+
+#[test]
+fn every_scenario_writes_its_log_and_figures() {
+    // the rate-mode flow-limiter cycles here; the others in the ignored test below
+    figures_of(&["flow-low"]);
+}
+
+#[test]
+#[ignore = "all eleven scenarios with figures: ≈ 10 s"]
+fn every_scenario_writes_its_log_and_figures_all() {
+    figures_of(&henre_closed_loop::scenario::names());
+}
+
+fn figures_of(names: &[&str]) {
+    let m = Machine::jd47();
+    for name in names {
+        let dir = std::env::temp_dir().join(format!("henre-cl-fig-{name}-{}", std::process::id()));
+        let req = ScenarioRequest::new(name, Fidelity::Hifi, Controller::PiLead, RegulatorChoice::Els);
+        let (sc, o) = run_scenario(&req, &m, 1, Some(dir.clone())).unwrap_or_else(|e| panic!("{name}: {e}"));
+        assert_eq!(o.plots.len(), sc.figures.len(), "{name}");
+        for p in o.plots.iter().chain(o.log.iter()) {
+            assert!(std::fs::metadata(p).unwrap().len() > 10_000, "{name}: {}", p.display());
+        }
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+}
