@@ -31,9 +31,8 @@ use henre_shared_types::{SensorFrame, ServiceId, topic};
 use crate::system::{RunOptions, System, bench_deployment};
 use crate::{Backoff, LaunchError, ProcState};
 
-/// The plant executable used until `henre-sim-plant` is wired (it is the same plant behind the
-/// same host; see `tests/src/bin/test_sim_plant.rs`).
-pub const DEFAULT_PLANT_EXE: &str = "henre-test-sim-plant";
+/// The plant executable.
+pub const DEFAULT_PLANT_EXE: &str = "henre-sim-plant";
 
 const PERIOD_NS: u64 = 1_000_000;
 

@@ -27,8 +27,8 @@ pub const EXIT_UNAVAILABLE: i32 = 78;
 /// Launcher errors.
 #[derive(Debug, thiserror::Error)]
 pub enum LaunchError {
-    #[error("cannot find executable `{name}` (looked in {looked}); build it with `cargo build --bins`")]
-    NotFound { name: String, looked: String },
+    #[error("cannot find executable `{name}` (looked in {looked}); build the service executables with `{hint}`")]
+    NotFound { name: String, looked: String, hint: &'static str },
     #[error("`{cargo} build` for `{name}` failed: {message}")]
     Build { cargo: String, name: String, message: String },
     #[error("cannot start `{name}` ({program}): {source}")]
@@ -88,6 +88,11 @@ pub fn current_profile() -> &'static str {
     }
 }
 
+/// The command that builds the service executables for this profile.
+pub fn build_hint() -> &'static str {
+    if current_profile() == "release" { "cargo build --release --bins" } else { "cargo build --bins" }
+}
+
 fn search(name: &str) -> Result<PathBuf, String> {
     let dirs = target_dirs();
     for d in &dirs {
@@ -139,7 +144,7 @@ pub fn find_executables(names: &[&str]) -> Result<Vec<PathBuf>, LaunchError> {
             built.extend(pkgs.iter().map(|p| p.to_string()));
         }
     }
-    names.iter().map(|n| search(n).map_err(|looked| LaunchError::NotFound { name: n.to_string(), looked })).collect()
+    names.iter().map(|n| search(n).map_err(|looked| LaunchError::NotFound { name: n.to_string(), looked, hint: build_hint() })).collect()
 }
 
 /// Find one executable (see [`find_executables`]).

@@ -73,7 +73,7 @@ pub fn service_specs(file: &DeploymentFile, opts: &RunOptions) -> Result<Vec<Pro
                 let i = found
                     .iter()
                     .position(|(n, _)| *n == exe)
-                    .ok_or_else(|| LaunchError::NotFound { name: exe.clone(), looked: String::new() })?;
+                    .ok_or_else(|| LaunchError::NotFound { name: exe.clone(), looked: String::new(), hint: crate::build_hint() })?;
                 found.remove(i).1
             }
         };

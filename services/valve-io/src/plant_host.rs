@@ -52,17 +52,35 @@ pub struct SimPlantSection {
     pub ticks: u64,
     /// A watchdog verdict not renewed for this many cycles opens the enable relay.
     pub safety_stale_cycles: u32,
+    /// Start the machine at rest with the wrist P03 at this task pose `[θ (rad), r, z (m),
+    /// φ (rad)]` (solved by the constrained IK; an unreachable pose is an error). Overrides the
+    /// plant config's `initial.actuators`. `None`: the plant config's initial state.
+    pub initial_wrist_pose: Option<[f64; 4]>,
 }
 
 impl Default for SimPlantSection {
     fn default() -> Self {
-        Self { fidelity: Fidelity::Hifi, seed: 1, scenario: None, config: None, ticks: 0, safety_stale_cycles: 5 }
+        Self {
+            fidelity: Fidelity::Hifi,
+            seed: 1,
+            scenario: None,
+            config: None,
+            ticks: 0,
+            safety_stale_cycles: 5,
+            initial_wrist_pose: None,
+        }
     }
 }
 
 impl Section for SimPlantSection {
     fn validate(&self) -> Result<(), ConfigError> {
-        check_range("safety_stale_cycles", self.safety_stale_cycles, 1, 1000)
+        check_range("safety_stale_cycles", self.safety_stale_cycles, 1, 1000)?;
+        if let Some(p) = &self.initial_wrist_pose
+            && p.iter().any(|x| !x.is_finite())
+        {
+            return Err(ConfigError::invalid("initial_wrist_pose", format!("{p:?}"), "four finite numbers [θ rad, r m, z m, φ rad]"));
+        }
+        Ok(())
     }
 }
 
