@@ -11,6 +11,8 @@
 //! `--device operator [--seed N] [--skill X] [--aggressiveness X] [--cycles N]`,
 //! `--device udp --bind ADDR --peer ADDR`, `--controller off|half|full`, `--mode position|rate`,
 //! `--point wrist|tip`, `--swing-rate`, `--feedforward`, `--passivity on|off`,
+//! With the simulated operator in a deployment that runs the sim-plant, the operator sees the
+//! true bucket (`PlantTruth`, lag 1) as on the simulator's display, and its fill.
 //! `--summary-out FILE` (JSON counters at exit), `--exit-when-done` (stop once a scripted path
 //! or the simulated operator has finished). See docs/haptic.md.
 
@@ -18,7 +20,9 @@ use anyhow::Context;
 use henre_haptic::service::{Backend, ServiceOptions};
 use henre_haptic::{HapticConfig, HapticDevice, HapticInterface};
 use henre_runtime::Runtime;
-use henre_shared_types::{HapticCommand, HapticFeedback, SensorFrame, ServiceId, ServiceState, topic};
+use henre_haptic::service::{DEFAULT_BUCKET_CAPACITY_M3, seen_from_truth};
+use henre_machine::Machine;
+use henre_shared_types::{HapticCommand, HapticFeedback, PlantTruth, SensorFrame, ServiceId, ServiceState, topic};
 
 /// Exit code for "cannot start: configuration" (sysexits EX_CONFIG).
 const EXIT_CONFIG: i32 = 78;
@@ -50,6 +54,16 @@ fn main() -> anyhow::Result<()> {
     let mut clock = ipc.input::<SensorFrame>(topic::SENSOR_FRAME, 0)?.trigger_if(ls);
     let mut feedback = ipc.input::<HapticFeedback>(topic::HAPTIC_FEEDBACK, 1)?.awaited_if(ls);
     let mut out = ipc.output::<HapticCommand>(topic::HAPTIC_COMMAND, ServiceId::Haptic)?;
+    // the simulated operator watches the simulator's display: the true bucket from the plant
+    // (lag 1, awaited in lockstep) when the deployment runs the sim-plant
+    let sim = rt.file.services().contains(&ServiceId::SimPlant);
+    let watch_truth = sim && backend.operator_mut().is_some();
+    let mut truth = ipc.input::<PlantTruth>(topic::PLANT_TRUTH, 1)?.awaited_if(ls && watch_truth);
+    let machine = match rt.file.machine_path() {
+        Some(p) => Machine::from_file(&p).with_context(|| format!("machine file {}", p.display()))?,
+        None => Machine::jd47(),
+    };
+    let distal = opts.config.control_point == henre_haptic::PointName::Tip;
     let invalid = rt.telemetry.counter("invalid_samples");
     let invalid_fb = rt.telemetry.counter("invalid_feedback");
     let saturated = rt.telemetry.counter("saturated_cycles");
@@ -62,7 +76,7 @@ fn main() -> anyhow::Result<()> {
     cycle.set_state(ServiceState::Syncing);
     rt.ready();
     let mut k0 = None;
-    while let Some(tick) = cycle.next(&mut [&mut clock, &mut feedback])? {
+    while let Some(tick) = cycle.next(&mut [&mut clock, &mut feedback, &mut truth])? {
         let k_first = *k0.get_or_insert(tick.k);
         let t_s = (tick.k - k_first) as f64 * period_s;
         if let Some(fb) = feedback.get(&tick) {
@@ -73,7 +87,17 @@ fn main() -> anyhow::Result<()> {
         let mut cmd = o.command;
         let origin = clock.get(&tick).map_or(0, |s| s.header.stamp_ns);
         out.publish(&mut cmd, &tick, origin)?;
-        backend.display(&o.display, t_s);
+        let mut display = o.display;
+        if watch_truth
+            && let Some(tr) = truth.get(&tick)
+            && let Some((pose, scene)) = seen_from_truth(&machine, tr, distal, DEFAULT_BUCKET_CAPACITY_M3)
+        {
+            display.bucket_pose = pose;
+            if let Some(op) = backend.operator_mut() {
+                op.set_scene(&scene);
+            }
+        }
+        backend.display(&display, t_s);
         let s = iface.stats();
         invalid.set(s.invalid_samples);
         invalid_fb.set(s.invalid_feedback);

@@ -218,6 +218,30 @@ impl ServiceOptions {
     }
 }
 
+/// Default bucket capacity used for the fill the simulated operator sees (m³; the soil model's
+/// default bucket).
+pub const DEFAULT_BUCKET_CAPACITY_M3: f64 = 0.07;
+
+/// What the simulated operator sees on the simulator's display (§6.3) from the plant's ground
+/// truth: the bucket pose of the control point (forward kinematics of the true joints) and the
+/// scene (bucket fill = volume / capacity; the ground under the tip is not in the truth sample).
+/// `None` if the truth is not finite.
+pub fn seen_from_truth(
+    machine: &henre_machine::Machine,
+    truth: &henre_shared_types::PlantTruth,
+    distal: bool,
+    bucket_capacity_m3: f64,
+) -> Option<([f64; 4], crate::operator::Scene)> {
+    if !truth.joint_position.iter().all(|v| v.is_finite()) {
+        return None;
+    }
+    let point = if distal { henre_machine::ControlPoint::Distal } else { henre_machine::ControlPoint::Proximal };
+    let p = machine.forward(&truth.joint_position, point);
+    let fill = truth.bucket_volume_m3 / bucket_capacity_m3;
+    let scene = crate::operator::Scene { bucket_fill: if fill.is_finite() { fill } else { f64::NAN }, ground_z_m: f64::NAN };
+    Some(([p.theta, p.r, p.z, p.phi], scene))
+}
+
 /// An open device backend (an enum, so the 1 kHz loop has no dynamic dispatch and the summary
 /// can reach each backend's counters).
 pub enum Backend {
@@ -227,6 +251,14 @@ pub enum Backend {
 }
 
 impl Backend {
+    /// The simulated operator, if that is the backend.
+    pub fn operator_mut(&mut self) -> Option<&mut SimulatedOperator> {
+        match self {
+            Backend::Operator(o) => Some(o),
+            _ => None,
+        }
+    }
+
     /// Open the chosen backend (binds the UDP socket).
     pub fn open(choice: &DeviceChoice, config: &HapticConfig) -> Result<Self, OptionError> {
         Ok(match choice {
@@ -378,6 +410,20 @@ mod tests {
         assert!(e("--device scripted --path arc --bogus").contains("--bogus"));
         assert!(e("--device scripted --path arc --lead-in").contains("needs a value"));
         assert!(e("--device scripted --path arc --cycles 0").contains("--cycles"));
+    }
+
+    #[test]
+    fn the_operator_sees_the_true_bucket() {
+        let m = henre_machine::Machine::jd47();
+        let q = m.constrained_inverse(&henre_machine::TaskPose::new(0.1, 2.0, 0.2, 1.2), henre_machine::ControlPoint::Proximal).unwrap().joints;
+        let truth = henre_shared_types::PlantTruth { joint_position: q, bucket_volume_m3: 0.035, ..Default::default() };
+        let (pose, scene) = seen_from_truth(&m, &truth, false, 0.07).unwrap();
+        assert!((pose[0] - 0.1).abs() < 1e-9 && (pose[1] - 2.0).abs() < 1e-9 && (pose[2] - 0.2).abs() < 1e-9 && (pose[3] - 1.2).abs() < 1e-9, "{pose:?}");
+        assert!((scene.bucket_fill - 0.5).abs() < 1e-12);
+        let (tip, _) = seen_from_truth(&m, &truth, true, 0.07).unwrap();
+        assert!((tip[1] - pose[1]).abs() > 0.1, "the tip is not the wrist");
+        let bad = henre_shared_types::PlantTruth { joint_position: [f64::NAN; 4], ..Default::default() };
+        assert!(seen_from_truth(&m, &bad, false, 0.07).is_none());
     }
 
     #[test]
