@@ -42,7 +42,7 @@ fn assert_envelopes(name: &str, m: &Metrics, task_m: f64, phi_deg: f64, cyl_m: f
 #[test]
 fn arc_and_elbow_pi_lead_stay_within_the_thesis_envelopes_on_hifi() {
     // ELS + MWMF + flow limiter + pressure compensators, PI-lead. Measured (seed 1): arc
-    // Δr 0.33, Δz 0.58 cm, Δφ 0.48°, ΔY ≤ 0.06 cm; elbow-slow Δr 0.23, Δz 0.69 cm, Δφ 0.36°,
+    // Δr 0.30, Δz 0.53 cm, Δφ 0.45°, ΔY ≤ 0.06 cm; elbow-slow Δr 0.19, Δz 0.66 cm, Δφ 0.36°,
     // ΔY ≤ 0.07 cm.
     for name in ["arc", "elbow-slow"] {
         let m = hifi(name, Controller::PiLead);
@@ -59,7 +59,7 @@ fn the_reduced_plant_tracks_tighter() {
     for name in ["arc", "elbow-slow"] {
         let h = hifi(name, Controller::PiLead);
         let r = run(name, Fidelity::Reduced, Controller::PiLead, RegulatorChoice::Els).metrics;
-        // measured: arc Δz 0.20 vs 0.58 cm, ΔY ≤ 0.02 vs 0.06 cm
+        // measured: arc Δz 0.20 vs 0.53 cm, ΔY ≤ 0.02 vs 0.06 cm
         assert_envelopes(name, &r, 1.0 * CM, 0.5, 0.1 * CM);
         assert!(r.rms_dr_m < h.rms_dr_m && r.rms_dz_m < h.rms_dz_m, "{name}: {r:?} vs {h:?}");
         for i in 0..3 {
@@ -72,8 +72,8 @@ fn the_reduced_plant_tracks_tighter() {
 fn pi_lead_tracks_closer_than_p_only_on_hifi() {
     // The hifi plant's flow gains differ from the nominal ones (K_flow 1.10 extending, 0.93
     // retracting): P-only keeps an error proportional to speed, PI-lead removes it.
-    // Measured rms ΔY2..4 (mm): arc 0.2/0.2/0.2 vs 0.8/0.7/0.7, elbow-slow 0.2/0.2/0.1 vs
-    // 0.8/0.9/0.6.
+    // Measured rms ΔY2..4 (mm): arc 0.13/0.23/0.13 vs 0.85/0.72/0.66, elbow-slow
+    // 0.16/0.17/0.14 vs 0.81/0.94/0.61.
     for name in ["arc", "elbow-slow"] {
         let pi = hifi(name, Controller::PiLead);
         let p = hifi(name, Controller::POnly);
@@ -95,7 +95,7 @@ fn pi_lead_tracks_closer_than_p_only_on_hifi() {
 fn the_spec_elbow_asks_for_more_than_the_pump_and_the_limiter_keeps_its_direction() {
     // SPEC §4 Elbow, second leg 70 cm in 5 s: ≈ 31 L/min pump-fed at its peak, more than the
     // 25 L/min the limiter leaves at rated pump flow. γ falls to ≈ 0.36, the motion slows along
-    // its direction (measured 2.7°), P_s stays above the floor.
+    // its direction (measured 4.5° max, 2.4° 95th percentile), P_s stays above the floor.
     let m = hifi("elbow", Controller::PiLead);
     assert!(m.min_gamma < 0.5, "γ {}", m.min_gamma);
     assert!(m.direction_samples > 100);
