@@ -6,11 +6,12 @@
 //! - [`DigScript`]: the tip target `[θ, r, z, φ]` over time. Each cycle starts and ends at the
 //!   *start pose* above the trench; at the start of a cycle the script takes a copy of the
 //!   current trench surface and cuts `cut_depth_m` below it (never below `z_min_m`), as an
-//!   operator follows the trench bottom. Every leg is a minimum-jerk move.
+//!   operator follows the trench bottom. Every leg has a trapezoidal speed profile.
 //! - [`DigController`]: target pose → closed-form IK (distal point, Eq. 3.38–3.46; joints
 //!   clamped to the software limits) → actuator targets `[θ1, y2, y3, y4]`; the actuator rate
 //!   command is the script's feed-forward plus `kp_per_s` × the position error of the measured
-//!   (sensor) positions; rate → flow (cap or rod area, swing: port volume derivative) → spool
+//!   (sensor) positions; rate → flow (cap or rod area, swing: port volume derivative), all
+//!   flows scaled by one factor to stay inside a share of the pump flow (flow sharing) → spool
 //!   through the inverse dead band (Fig. 4.30) → PVES voltage. No allocation, no panic; a
 //!   non-finite measurement gives neutral spools.
 //! - [`run_dig`]: the loop at 1 kHz, the run log (CSV, docs/runlog.md, with the truth group:
@@ -117,7 +118,7 @@ pub struct DigParams {
     /// Where the bucket is dumped: swing angle (outside the trench sector) and radius.
     pub dump_theta_rad: f64,
     pub dump_r_m: f64,
-    /// Duration of each phase, in [`DigPhase::ALL`] order (dump: the opening move takes 50 %,
+    /// Duration of each phase, in [`DigPhase::ALL`] order (dump: the opening move takes 70 %,
     /// then the bucket is held open).
     pub phase_s: [f64; 7],
     /// Cylinder position loop gain (1/s): rate command = feed-forward + kp × error.
@@ -125,6 +126,9 @@ pub struct DigParams {
     /// Position errors below which (and with no feed-forward) the section is left neutral:
     /// `[θ1 (rad), y2, y3, y4 (m)]`.
     pub hold_tolerance: [f64; 4],
+    /// Share of the pump flow (rated minus the relief's regulating bypass) the commanded
+    /// flows may take together; above it all sections are scaled down by one factor.
+    pub flow_budget_fraction: f64,
     /// Electro-proportional relief voltage V_p held through the run (V).
     pub relief_voltage_v: f64,
     /// Number of cycles the default duration covers.
@@ -135,7 +139,7 @@ pub struct DigParams {
 
 impl DigParams {
     /// Length of the default cycle (s) (sum of the default `phase_s`).
-    pub const DEFAULT_CYCLE_S: f64 = 1.5 + 3.5 + 1.5 + 1.3 + 2.0 + 2.0 + 2.5;
+    pub const DEFAULT_CYCLE_S: f64 = 1.5 + 3.5 + 1.5 + 1.8 + 1.7 + 2.0 + 2.5;
 
     /// Length of one cycle (s).
     pub fn cycle_s(&self) -> f64 {
@@ -149,7 +153,7 @@ impl DigParams {
 
     /// Carry pose after the lift (over the trench, bucket curled).
     pub fn carry_pose(&self) -> TaskPose {
-        TaskPose::new(self.trench_theta_rad, self.r_near_m + 0.1, self.carry_z_m, self.curl_phi_rad)
+        TaskPose::new(self.trench_theta_rad, self.r_near_m, self.carry_z_m, self.curl_phi_rad)
     }
 
     /// Over the pile, bucket still curled.
@@ -186,15 +190,28 @@ impl DigParams {
         chk("dump_theta_rad", self.dump_theta_rad, -1.5, 1.5, "[-1.5, 1.5]")?;
         chk("dump_r_m", self.dump_r_m, 1.0, 2.9, "[1.0, 2.9]")?;
         for (i, &d) in self.phase_s.iter().enumerate() {
-            let field = ["phase_s.penetrate", "phase_s.drag", "phase_s.curl", "phase_s.lift", "phase_s.swing",
-                "phase_s.dump", "phase_s.return"][i];
+            let field = [
+                "phase_s.penetrate",
+                "phase_s.drag",
+                "phase_s.curl",
+                "phase_s.lift",
+                "phase_s.swing",
+                "phase_s.dump",
+                "phase_s.return",
+            ][i];
             chk(field, d, 0.1, 60.0, "[0.1, 60] s")?;
         }
         chk("kp_per_s", self.kp_per_s, 0.1, 50.0, "[0.1, 50] 1/s")?;
         for (i, &h) in self.hold_tolerance.iter().enumerate() {
-            chk(["hold_tolerance[0]", "hold_tolerance[1]", "hold_tolerance[2]", "hold_tolerance[3]"][i], h, 0.0, 0.05,
-                "[0, 0.05]")?;
+            chk(
+                ["hold_tolerance[0]", "hold_tolerance[1]", "hold_tolerance[2]", "hold_tolerance[3]"][i],
+                h,
+                0.0,
+                0.05,
+                "[0, 0.05]",
+            )?;
         }
+        chk("flow_budget_fraction", self.flow_budget_fraction, 0.05, 2.0, "[0.05, 2]")?;
         chk("relief_voltage_v", self.relief_voltage_v, 0.0, 10.0, "[0, 10] V")?;
         chk("cycles", f64::from(self.cycles), 1.0, 1000.0, "[1, 1000]")?;
         chk("a4_m", self.a4_m, 0.1, 1.5, "[0.1, 1.5]")?;
@@ -222,7 +239,13 @@ impl DigParams {
                 return Err(DigError::Unreachable {
                     what,
                     pose: pose.to_array(),
-                    reason: format!("joint {} = {:.3} rad outside the limits [{:.3}, {:.3}]", i + 1, j[i], lo[i], hi[i]),
+                    reason: format!(
+                        "joint {} = {:.3} rad outside the limits [{:.3}, {:.3}]",
+                        i + 1,
+                        j[i],
+                        lo[i],
+                        hi[i]
+                    ),
                 });
             }
         }
@@ -244,11 +267,12 @@ impl Default for DigParams {
             dump_phi_rad: 2.5,
             curl_rise_m: 0.15,
             carry_z_m: 0.15,
-            dump_theta_rad: 0.8,
+            dump_theta_rad: 0.5,
             dump_r_m: 2.0,
-            phase_s: [1.5, 3.5, 1.5, 1.3, 2.0, 2.0, 2.5],
+            phase_s: [1.5, 3.5, 1.5, 1.8, 1.7, 2.0, 2.5],
             kp_per_s: 5.0,
             hold_tolerance: [0.003, 0.002, 0.002, 0.002],
+            flow_budget_fraction: 1.0,
             relief_voltage_v: 8.0,
             cycles: 4,
             a4_m: 0.47,
@@ -263,11 +287,21 @@ fn about_wrist(a4_m: f64, pose: &[f64; 4], phi: f64) -> [f64; 4] {
     [pose[0], pose[1] + a4_m * (c0 - c1), pose[2] + a4_m * (s0 - s1), phi]
 }
 
-/// Minimum-jerk s(τ) = 10τ³ − 15τ⁴ + 6τ⁵, τ clamped to [0, 1].
+/// Leg profile s(τ), τ clamped to [0, 1]: trapezoidal speed with linear ramps over the first
+/// and last quarter (peak speed 4/3 of the mean, where a minimum-jerk move needs 15/8: the
+/// pump flow limits the peak).
 #[inline]
-fn min_jerk(tau: f64) -> f64 {
+fn leg_profile(tau: f64) -> f64 {
+    const A: f64 = 0.25;
+    const V: f64 = 1.0 / (1.0 - A);
     let t = tau.clamp(0.0, 1.0);
-    t * t * t * (10.0 - 15.0 * t + 6.0 * t * t)
+    if t < A {
+        V * t * t / (2.0 * A)
+    } else if t <= 1.0 - A {
+        V * (t - 0.5 * A)
+    } else {
+        1.0 - V * (1.0 - t) * (1.0 - t) / (2.0 * A)
+    }
 }
 
 #[inline]
@@ -362,7 +396,7 @@ impl DigScript {
         let p = &self.p;
         let th = p.trench_theta_rad;
         let (_, phase, tau) = self.phase_at(t_s);
-        let s = min_jerk(tau);
+        let s = leg_profile(tau);
         let r_in = p.r_far_m - 0.05;
         let start = p.start_pose().to_array();
         let entry = [th, r_in, self.cut_z(r_in), p.dig_phi_rad];
@@ -387,7 +421,7 @@ impl DigScript {
             DigPhase::Swing => lerp4(&carry, &over_pile, s),
             // opened about the wrist too, then held open
             DigPhase::Dump => {
-                let s = min_jerk(tau / 0.5);
+                let s = leg_profile(tau / 0.7);
                 self.about_wrist(&over_pile, p.curl_phi_rad + s * (p.dump_phi_rad - p.curl_phi_rad))
             }
             DigPhase::Return => lerp4(&p.dump_pose().to_array(), &start, s),
@@ -402,6 +436,7 @@ pub struct DigController {
     machine: Machine,
     kp: f64,
     tol: [f64; 4],
+    flow_budget_m3s: f64,
     last_target: [f64; 4],
     /// Ticks where the IK failed and the last reachable target was kept.
     pub ik_failures: u64,
@@ -418,6 +453,8 @@ impl DigController {
             machine: machine.clone(),
             kp: params.kp_per_s,
             tol: params.hold_tolerance,
+            flow_budget_m3s: params.flow_budget_fraction
+                * (machine.hydraulics.pump_flow_rated_m3s - machine.hydraulics.relief_regulating_flow_m3s),
             last_target: [f64::NAN; 4],
             ik_failures: 0,
             invalid_measurements: 0,
@@ -458,6 +495,7 @@ impl DigController {
         let next = self.actuator_target(target_next).unwrap_or(now);
         let m = &self.machine;
         let mut out = neutral;
+        let mut flow = [0.0; 4];
         for j in 0..4 {
             let ff = (next[j] - now[j]) / FF_DT_S;
             let e = now[j] - y[j];
@@ -478,8 +516,18 @@ impl DigController {
                 let c = m.cylinder([CylinderId::Boom, CylinderId::Stick, CylinderId::Bucket][j - 1]);
                 if v >= 0.0 { v * c.cap_area_m2 } else { v * c.rod_area_m2 }
             };
-            let valve = &m.valves[j];
-            out[j] = valve.voltage_from_spool(valve.spool_for_flow(q));
+            flow[j] = q;
+        }
+        // flow sharing: every section scaled by one factor so the total stays inside the
+        // budget (otherwise the pump saturates, the lowest load takes the flow and the motion
+        // loses its coordination)
+        let total: f64 = flow.iter().map(|q| q.abs()).sum();
+        let scale = if total > self.flow_budget_m3s { self.flow_budget_m3s / total } else { 1.0 };
+        for j in 0..4 {
+            if flow[j] != 0.0 {
+                let valve = &m.valves[j];
+                out[j] = valve.voltage_from_spool(valve.spool_for_flow(scale * flow[j]));
+            }
         }
         out
     }
@@ -508,6 +556,10 @@ pub struct DigSummary {
     pub bucket_force_peak_n: f64,
     /// Mean planar force while in soil (N).
     pub bucket_force_mean_in_soil_n: f64,
+    /// Largest force in each phase over all cycles (N), [`DigPhase::ALL`] order: the digging
+    /// force proper is penetrate + drag; the curl of a full bucket pushes soil it cannot take
+    /// (λ = 0) and peaks higher.
+    pub phase_force_peaks_n: [f64; 7],
     /// Largest force per cycle (N), up to the first 64 cycles.
     pub cycle_force_peaks_n: Vec<f64>,
     /// Bucket fill at the end of each cycle's curl (m³).
@@ -584,6 +636,7 @@ pub fn run_dig(
     let mut record = LogRecord::nan();
     let mut sensors = SensorFrame { position: plant.actuators(), valid: sensor_bits::POSITION, ..Default::default() };
     let (mut peak, mut sum_f, mut n_f) = (0.0f64, 0.0, 0u64);
+    let mut phase_peaks = [0.0f64; 7];
     let (mut pin_peak, mut link_peak) = (0.0f64, 0.0f64);
     let mut cycle_peaks: Vec<f64> = Vec::new();
     let mut cycle_fill: Vec<f64> = Vec::new();
@@ -610,6 +663,7 @@ pub fn run_dig(
         sensors = s;
         let f = truth.bucket_force[0].hypot(truth.bucket_force[1]);
         peak = peak.max(f);
+        phase_peaks[phase.index()] = phase_peaks[phase.index()].max(f);
         let ci = cycle as usize;
         if ci < 64 {
             while cycle_peaks.len() <= ci {
@@ -697,6 +751,7 @@ pub fn run_dig(
         volume_balance_error_m3: soil.volume_balance_error_m3(),
         productivity_m3_per_min: removed / (sim / 60.0),
         bucket_force_peak_n: peak,
+        phase_force_peaks_n: phase_peaks,
         bucket_force_mean_in_soil_n: if n_f > 0 { sum_f / n_f as f64 } else { 0.0 },
         cycle_force_peaks_n: cycle_peaks,
         cycle_fill_m3: cycle_fill,
@@ -746,4 +801,84 @@ fn write_dig_plot(path: &Path, title: &str, d: &DigPlot) -> Result<(), RunError>
     );
     panels_png(path, title, "time (s)", &[force, lc, vol, tip], 1100, 240)?;
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use henre_soil::SoilConfig;
+
+    fn script() -> DigScript {
+        DigScript::new(&DigParams::default(), &Soil::new(&SoilConfig::default()).unwrap())
+    }
+
+    #[test]
+    fn leg_profile_is_monotone_continuous_and_peaks_at_four_thirds() {
+        let mut prev = 0.0;
+        let mut vmax: f64 = 0.0;
+        for i in 1..=1000 {
+            let t = i as f64 / 1000.0;
+            let s = leg_profile(t);
+            assert!(s >= prev && s - prev < 2e-3, "{t}: {prev} → {s}");
+            vmax = vmax.max((s - prev) * 1000.0);
+            prev = s;
+        }
+        assert!((prev - 1.0).abs() < 1e-12 && leg_profile(0.0) == 0.0 && leg_profile(7.0) == 1.0);
+        assert!((vmax - 4.0 / 3.0).abs() < 1e-2, "{vmax}");
+    }
+
+    #[test]
+    fn the_script_is_continuous_across_phases_and_cycles() {
+        let sc = script();
+        let p = sc.params();
+        let mut t = 0.0;
+        let mut prev = sc.target(0.0).to_array();
+        assert_eq!(prev, p.start_pose().to_array());
+        let mut seen = [false; 7];
+        while t < 2.0 * p.cycle_s() {
+            t += 1e-3;
+            let a = sc.target(t).to_array();
+            for i in 0..4 {
+                assert!((a[i] - prev[i]).abs() < 3e-3, "{t}: {prev:?} → {a:?} ({:?})", sc.phase_at(t));
+            }
+            seen[sc.phase_at(t).1.index()] = true;
+            prev = a;
+        }
+        assert!(seen.iter().all(|&s| s), "every phase occurs");
+        // the cut lies cut_depth below the surface (flat initial ground at −0.356 m)
+        let (_, ph, _) = sc.phase_at(p.phase_s[0] + 1.0);
+        assert_eq!(ph, DigPhase::Drag);
+        let z = sc.target(p.phase_s[0] + 1.0).z;
+        assert!((z - (-0.356 - p.cut_depth_m)).abs() < 1e-9, "{z}");
+        // the dump turns the bucket about the wrist: the wrist stays put
+        let w = |x: &TaskPose| [x.r + p.a4_m * x.phi.cos(), x.z + p.a4_m * x.phi.sin()];
+        let (a, b) = (p.over_pile_pose(), p.dump_pose());
+        let (wa, wb) = (w(&a), w(&b));
+        assert!((wa[0] - wb[0]).abs() < 1e-12 && (wa[1] - wb[1]).abs() < 1e-12);
+    }
+
+    #[test]
+    fn controller_is_neutral_on_bad_measurements_and_at_the_target() {
+        let m = Machine::jd47();
+        let p = DigParams::default();
+        let mut c = DigController::new(&m, &p);
+        let target = p.start_pose();
+        let y = c.actuator_target(&target).unwrap();
+        let mut s = SensorFrame { position: y, valid: sensor_bits::POSITION, ..Default::default() };
+        let n = [valve_limits::SPOOL_NEUTRAL_V; 4];
+        assert_eq!(c.voltages(&target, &target, &s), n, "at the target: hold");
+        s.position[2] = f64::NAN;
+        assert_eq!(c.voltages(&target, &target, &s), n);
+        assert_eq!(c.invalid_measurements, 1);
+        // stick too short: the controller extends it (positive spool = cylinder extends)
+        s.position = y;
+        s.position[2] -= 0.05;
+        let v = c.voltages(&target, &target, &s);
+        assert!(v[2] > valve_limits::SPOOL_NEUTRAL_V + 0.3, "{v:?}");
+        // an unreachable target keeps the last reachable one
+        let far = TaskPose::new(0.0, 9.0, 0.0, 1.0);
+        let v2 = c.voltages(&far, &far, &s);
+        assert_eq!(v2, v);
+        assert_eq!(c.ik_failures, 1);
+    }
 }

@@ -15,9 +15,9 @@
 //!   "plant", "regulator", "effects", "scenario", "seed", "real_time_factor", "cycles",
 //!   "removed_m3", "bucket_m3", "pile_m3", "volume_balance_error_m3" (removed − bucket − pile),
 //!   "productivity_m3_per_min" (removed per simulated minute), "bucket_force_peak_n",
-//!   "bucket_force_mean_in_soil_n", "phase_force_peaks_n" {phase: N}, "cycle_force_peaks_n", "cycle_fill_m3", "load_pin_peak_n",
-//!   "link_force_peak_n", "trench_depth_m", "shear_count", "ik_failures", "input_faults",
-//!   "soil_faults"}` (stable contract).
+//!   "bucket_force_mean_in_soil_n", "phase_force_peaks_n" ({phase: N}), "cycle_force_peaks_n",
+//!   "cycle_fill_m3", "load_pin_peak_n", "link_force_peak_n", "trench_depth_m", "shear_count",
+//!   "ik_failures", "input_faults", "soil_faults"}` (stable contract).
 //! - `henre sim scenarios [--json]`: the open-loop scenarios (and `dig`).
 //! - `henre sim effects [--json]`: the effect registry (names, parameters, defaults, ranges).
 //! - `henre sim convergence [--scenario NAME] [--duration S] [--json]`: step-size study of the
@@ -30,8 +30,8 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{Context, bail};
 use henre_machine::Machine;
-use henre_sim_plant::effects::{self, REGISTRY};
 use henre_sim_plant::dig::{self, DigParams, DigRunOptions};
+use henre_sim_plant::effects::{self, REGISTRY};
 use henre_sim_plant::runner::{self, RunOptions};
 use henre_sim_plant::scenario::{self, SCENARIOS, Schedule};
 use henre_sim_plant::{Fidelity, NoEnvironment, Plant, PlantConfig, Regulator};
@@ -105,9 +105,6 @@ pub struct RunArgs {
     /// Print one JSON object (the contract in the module docs).
     #[arg(long)]
     pub json: bool,
-    /// Options of the closed-loop scenarios (`sim_closed.rs`).
-    #[command(flatten)]
-    pub closed: super::sim_closed::ClosedArgs,
 }
 
 #[derive(clap::Args)]
@@ -187,9 +184,9 @@ fn build_config(
 /// Closed-loop scenarios (elbow, arc, dig, …) are added by the closed-loop crate through
 /// this dispatch point: return `Some(result)` for a name it knows. Until then nothing is
 /// known and the caller replies "unknown scenario, known: …".
-fn closed_loop_dispatch(name: &str, args: &RunArgs) -> Option<anyhow::Result<()>> {
+fn closed_loop_dispatch(_name: &str, _args: &RunArgs) -> Option<anyhow::Result<()>> {
     // ---- DISPATCH POINT: closed-loop scenarios (henre-closed-loop) go here ----
-    super::sim_closed::dispatch(name, args, &args.closed)
+    None
 }
 
 fn run_sim(args: RunArgs) -> anyhow::Result<()> {
@@ -235,11 +232,7 @@ fn open_loop(args: &RunArgs) -> anyhow::Result<Option<serde_json::Value>> {
                 if let Some(result) = closed_loop_dispatch(name, args) {
                     return result.map(|()| None);
                 }
-                bail!(
-                    "unknown scenario `{name}`, known: {} (closed loop: {})",
-                    scenario::names().join(", "),
-                    super::sim_closed::names().join(", ")
-                );
+                bail!("unknown scenario `{name}`, known: {}", scenario::names().join(", "));
             }
         },
         (None, Some(path)) => {
@@ -285,23 +278,23 @@ fn open_loop(args: &RunArgs) -> anyhow::Result<Option<serde_json::Value>> {
     let f = summary.faults;
     let input_faults = f.invalid_input_ticks;
     let j = serde_json::json!({
-            "sim_seconds": summary.sim_seconds,
-            "wall_seconds": summary.wall_seconds,
-            "steps": summary.steps,
-            "log": path_str(summary.log.as_deref()),
-            "plot": summary.plot.as_deref().map(|p| p.display().to_string()),
-            "plant": args.plant,
-            "regulator": cfg.regulator.name(),
-            "effects": effects.to_spec(),
-            "scenario": label,
-            "seed": args.seed,
-            "real_time_factor": summary.sim_seconds / summary.wall_seconds.max(1e-9),
-            "input_faults": input_faults,
-            "pves_faults": f.pves_faults,
-            "final_actuators": summary.final_actuators,
-            "supply_pressure_min_pa": summary.supply_pressure_range_pa.0,
-            "supply_pressure_max_pa": summary.supply_pressure_range_pa.1,
-        });
+        "sim_seconds": summary.sim_seconds,
+        "wall_seconds": summary.wall_seconds,
+        "steps": summary.steps,
+        "log": path_str(summary.log.as_deref()),
+        "plot": summary.plot.as_deref().map(|p| p.display().to_string()),
+        "plant": args.plant,
+        "regulator": cfg.regulator.name(),
+        "effects": effects.to_spec(),
+        "scenario": label,
+        "seed": args.seed,
+        "real_time_factor": summary.sim_seconds / summary.wall_seconds.max(1e-9),
+        "input_faults": input_faults,
+        "pves_faults": f.pves_faults,
+        "final_actuators": summary.final_actuators,
+        "supply_pressure_min_pa": summary.supply_pressure_range_pa.0,
+        "supply_pressure_max_pa": summary.supply_pressure_range_pa.1,
+    });
     Ok(Some(j))
 }
 
@@ -323,14 +316,13 @@ fn list_scenarios(args: ListArgs) -> anyhow::Result<()> {
                 serde_json::json!({"name": d.name, "description": d.description, "duration_s": d.default_duration_s})
             }))
             .collect();
-        println!("{}", serde_json::json!({ "scenarios": v, "closed_loop": super::sim_closed::list_json() }));
+        println!("{}", serde_json::json!({ "scenarios": v }));
     } else {
         for (s, d) in SCENARIOS.iter().zip(&durations) {
             println!("{:<16} {:>6.1} s  {}", s.name, d, s.description);
         }
         let d = dig::DIG_SCENARIO;
         println!("{:<16} {:>6.1} s  {}", d.name, d.default_duration_s, d.description);
-        super::sim_closed::print_list();
     }
     Ok(())
 }
@@ -425,7 +417,8 @@ fn dig_run(args: &RunArgs) -> anyhow::Result<serde_json::Value> {
     let soil_cfg = match &args.soil {
         Some(p) => {
             let text = std::fs::read_to_string(p).with_context(|| format!("reading {}", p.display()))?;
-            henre_sim_plant::soil::SoilConfig::from_toml_str(&text).with_context(|| format!("--soil {}", p.display()))?
+            henre_sim_plant::soil::SoilConfig::from_toml_str(&text)
+                .with_context(|| format!("--soil {}", p.display()))?
         }
         None => henre_sim_plant::soil::SoilConfig::default(),
     };
@@ -579,7 +572,17 @@ mod tests {
         let o = out.to_str().unwrap();
         let run = |seed: &str| {
             dig_run(&args(&[
-                "--plant", "reduced", "--scenario", "dig", "--duration", "15", "--seed", seed, "--out", o, "--json",
+                "--plant",
+                "reduced",
+                "--scenario",
+                "dig",
+                "--duration",
+                "15",
+                "--seed",
+                seed,
+                "--out",
+                o,
+                "--json",
             ]))
             .unwrap()
         };
@@ -627,7 +630,8 @@ mod tests {
         let o = dir.join("out");
         let o = o.to_str().unwrap();
         let err = |a: RunArgs| -> String {
-            let r = if a.scenario.as_deref() == Some("dig") { dig_run(&a).map(|_| ()) } else { open_loop(&a).map(|_| ()) };
+            let r =
+                if a.scenario.as_deref() == Some("dig") { dig_run(&a).map(|_| ()) } else { open_loop(&a).map(|_| ()) };
             format!("{:#}", r.expect_err("must fail"))
         };
         // a CSV input with a broken number
