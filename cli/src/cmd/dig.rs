@@ -1,8 +1,146 @@
-//! `henre dig`.
+//! `henre dig`: one simulated-operator trench (the human-factors study of §7.3).
+//!
+//! `henre dig --controller full|half|off --seed N [--plant hifi|reduced] [--object R,DEPTH,ANGLE,LENGTH]…
+//! [--cycles N] [--max-s S] [--skill X] [--aggressiveness X] [--out DIR] [--no-plot] [--json]`
+//!
+//! The seeded simulated operator digs `--cycles` passes of a trench with buried planes
+//! (`--object` r (m), depth below the surface (m), angle (rad), length (m); repeatable; default
+//! one 0.4 m slab 0.25 m deep at r = 2.15 m) through haptic interface → planner (impedance
+//! shaping with the controller) → supervisor → valve-io gate → plant in soil. **In process**
+//! (`henre-closed-loop`, the same components as the processes, stamped as in lockstep); the
+//! multi-process variant of the contract is not wired yet.
+//!
+//! `--json` prints one object (contract): `object_largest_peak_n`, `object_all_peaks_mean_n`,
+//! `digging_peak_mean_n`, `productivity_m3_per_min`, `haptic_force_mean_n`, `detected`, and
+//! `controller`, `seed`, `plant`, `duration_s`, `cycles_completed`, `object_hits`,
+//! `digging_force_mean_n`, `passes`, `removed_m3`, `detection_time_s`, `first_contact_s`,
+//! `beta_rz_mean_in_soil`, `planner_faults`, `wall_seconds`, `mode` (`"in-process"`), `plot`.
+//! The figure `<out>/trench.png` (default out/dig/<controller>-s<seed>) shows force, β and
+//! haptic force over the trench.
+
+use std::path::PathBuf;
+
+use anyhow::{Context, bail};
+use henre_machine::Machine;
+use henre_study::dig::ShapingController;
+use henre_sim_plant::Fidelity;
+use henre_sim_plant::soil::BuriedPlaneConfig;
+use henre_study::dig::{self, TrialConfig};
 
 #[derive(clap::Args)]
-pub struct DigArgs {}
+pub struct DigArgs {
+    /// Impedance-shaping controller: `full` (5 kN), `half` (2.5 kN) or `off`.
+    #[arg(long, default_value = "full")]
+    pub controller: String,
+    /// Seed of the operator and the plant.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Plant fidelity: `hifi` or `reduced`.
+    #[arg(long, default_value = "hifi")]
+    pub plant: String,
+    /// A buried plane `R,DEPTH,ANGLE,LENGTH` (m, m, rad, m); repeatable.
+    #[arg(long = "object", value_name = "R,DEPTH,ANGLE,LENGTH")]
+    pub objects: Vec<String>,
+    /// No buried object.
+    #[arg(long = "no-object")]
+    pub no_object: bool,
+    /// Dig cycles of the operator.
+    #[arg(long, default_value_t = 3)]
+    pub cycles: u32,
+    /// Longest trial (s).
+    #[arg(long = "max-s", default_value_t = 120.0)]
+    pub max_s: f64,
+    #[arg(long, default_value_t = 0.5)]
+    pub skill: f64,
+    #[arg(long, default_value_t = 0.6)]
+    pub aggressiveness: f64,
+    #[arg(long, value_name = "DIR")]
+    pub out: Option<PathBuf>,
+    #[arg(long = "no-plot")]
+    pub no_plot: bool,
+    #[arg(long)]
+    pub json: bool,
+}
 
-pub fn run(_args: DigArgs) -> anyhow::Result<()> {
-    anyhow::bail!("`henre dig` is not available yet")
+pub fn parse_controller(s: &str) -> anyhow::Result<ShapingController> {
+    Ok(match s {
+        "full" => ShapingController::Full,
+        "half" => ShapingController::Half,
+        "off" => ShapingController::Off,
+        _ => bail!("--controller `{s}`: expected `full`, `half` or `off`"),
+    })
+}
+
+fn parse_object(s: &str) -> anyhow::Result<BuriedPlaneConfig> {
+    let v: Vec<f64> = s
+        .split(',')
+        .map(|x| x.trim().parse::<f64>())
+        .collect::<Result<_, _>>()
+        .with_context(|| format!("--object `{s}`: expected four numbers R,DEPTH,ANGLE,LENGTH"))?;
+    if v.len() != 4 || !v.iter().all(|x| x.is_finite()) {
+        bail!("--object `{s}`: expected four finite numbers R,DEPTH,ANGLE,LENGTH");
+    }
+    Ok(BuriedPlaneConfig { r_m: v[0], depth_m: v[1], angle_rad: v[2], length_m: v[3], thickness_m: 0.1 })
+}
+
+pub fn run(a: DigArgs) -> anyhow::Result<()> {
+    let controller = parse_controller(&a.controller)?;
+    let Some(fidelity) = Fidelity::from_name(&a.plant) else {
+        bail!("--plant `{}`: expected `reduced` or `hifi`", a.plant)
+    };
+    if !(0.0..=1.0).contains(&a.skill) || !(0.0..=1.0).contains(&a.aggressiveness) {
+        bail!("--skill {} / --aggressiveness {}: expected values in [0, 1]", a.skill, a.aggressiveness);
+    }
+    if !(1..=100).contains(&a.cycles) {
+        bail!("--cycles {}: expected 1..=100", a.cycles);
+    }
+    let objects = if a.no_object {
+        if !a.objects.is_empty() {
+            bail!("--no-object and --object exclude each other");
+        }
+        Vec::new()
+    } else if a.objects.is_empty() {
+        vec![dig::default_object()]
+    } else {
+        a.objects.iter().map(|s| parse_object(s)).collect::<anyhow::Result<_>>()?
+    };
+    let cfg = TrialConfig {
+        controller,
+        seed: a.seed,
+        fidelity,
+        objects,
+        cycles: a.cycles,
+        max_duration_s: a.max_s,
+        skill: a.skill,
+        aggressiveness: a.aggressiveness,
+        keep_series: !a.no_plot,
+    };
+    let machine = Machine::jd47();
+    let (m, series) = dig::run_trial(&machine, &cfg)?;
+    let mut plot = None;
+    if !a.no_plot {
+        let out = a.out.unwrap_or_else(|| PathBuf::from(format!("out/dig/{}-s{}", a.controller, a.seed)));
+        std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
+        let p = out.join("trench.png");
+        dig::plot_trial(&p, &format!("simulated operator, controller {}, seed {}", a.controller, a.seed), &series)?;
+        plot = Some(p);
+    }
+    if a.json {
+        let mut v = serde_json::to_value(&m)?;
+        v["mode"] = serde_json::json!("in-process");
+        v["plot"] = serde_json::json!(plot);
+        println!("{v}");
+        return Ok(());
+    }
+    println!(
+        "dig ({}, in process, {} plant, seed {}): {:.1} s, {} cycles, {} passes",
+        m.controller, m.plant, m.seed, m.duration_s, m.cycles_completed, m.passes
+    );
+    println!("  object: largest peak {:.0} N, all peaks mean {:.0} N, {} hits, detected {}", m.object_largest_peak_n, m.object_all_peaks_mean_n, m.object_hits, m.detected);
+    println!("  digging: peak mean {:.0} N, force mean {:.0} N, β(r,z) mean in soil {:.2}", m.digging_peak_mean_n, m.digging_force_mean_n, m.beta_rz_mean_in_soil);
+    println!("  productivity {:.3} m³/min ({:.3} m³ removed), haptic force mean {:.2} N", m.productivity_m3_per_min, m.removed_m3, m.haptic_force_mean_n);
+    if let Some(p) = plot {
+        println!("  plot: {}", p.display());
+    }
+    Ok(())
 }

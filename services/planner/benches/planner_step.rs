@@ -1,4 +1,6 @@
-//! Planner cycle cost (constrained IK + constrained velocity mapping + coupling) against a
+//! Planner cycle cost (measure + pressure-based F̂_e + constrained IK + constrained velocity
+//! mapping + impedance shaping ("full": β from F̂_e every cycle) +
+//! coupling with feed-forward and saturation; one variant adds a trench and an object fixture) against a
 //! same-run baseline: validating the two input samples and the measured joints
 //! (`SensorFrame::validate` + `HapticCommand::validate` + `joints_from_actuators`), the least
 //! any consumer of them does.
@@ -9,8 +11,10 @@ use std::hint::black_box;
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use henre_machine::{ControlPoint, Machine, TaskPose};
-use henre_planner::{IkMethod, Planner, PlannerConfig};
-use henre_shared_types::{HapticCommand, MotionMode, SampleHeader, SensorFrame, ServiceId, haptic_flags, sensor_bits};
+use henre_planner::{FixtureConfig, IkMethod, ObjectFixture, Planner, PlannerConfig, TrenchFixture};
+use henre_shared_types::{
+    HapticCommand, MotionMode, SampleHeader, SensorFrame, ServiceId, ShapingController, haptic_flags, sensor_bits,
+};
 
 /// 1024 (frame, command) pairs along the Arc of SPEC §4 (wrist, φ = 1.2 rad), the measured
 /// pose lagging the command by 5 mm.
@@ -27,6 +31,8 @@ fn inputs(m: &Machine) -> Vec<(SensorFrame, HapticCommand)> {
             let f = SensorFrame {
                 header: SampleHeader { seq: k + 1, ..SampleHeader::new(ServiceId::ValveIo) },
                 position: m.actuators_from_joints(&q),
+                cap_pressure_pa: [0.0, 9e6, 7e6, 6e6],
+                rod_pressure_pa: [0.0, 1e6, 2e6, 1e6],
                 valid: sensor_bits::ALL,
                 enable_line: 1,
                 ..SensorFrame::default()
@@ -36,7 +42,8 @@ fn inputs(m: &Machine) -> Vec<(SensorFrame, HapticCommand)> {
                 task_position: [0.0, r, z, phi],
                 task_velocity: [0.0, -0.1 * a.sin(), 0.1 * a.cos(), 0.0],
                 mode: MotionMode::Position as u32,
-                flags: haptic_flags::ENGAGED,
+                controller: ShapingController::Full as u32,
+                flags: haptic_flags::ENGAGED | haptic_flags::FORCE_FEEDFORWARD,
                 ..HapticCommand::default()
             };
             (f, h)
@@ -57,8 +64,16 @@ fn bench(c: &mut Criterion) {
             black_box((ok, m.joints_from_actuators(black_box(&f.position))))
         })
     });
-    for (name, ik) in [("step_gradient_ik", IkMethod::Gradient), ("step_closed_form_ik", IkMethod::ClosedForm)] {
-        let cfg = PlannerConfig { ik, ..PlannerConfig::default() };
+    let fixtures = FixtureConfig {
+        trench: Some(TrenchFixture { floor_z_m: -0.2, r_ref_m: 2.0, grade: 0.05, swing_rad: 0.0, swing_half_width_rad: 0.5 }),
+        objects: vec![ObjectFixture { r_m: 1.9, z_m: 0.1, radius_m: 0.1, swing_rad: 0.0, swing_half_width_rad: 0.5 }],
+    };
+    for (name, ik, fx) in [
+        ("step_gradient_ik", IkMethod::Gradient, FixtureConfig::default()),
+        ("step_gradient_ik_fixtures", IkMethod::Gradient, fixtures),
+        ("step_closed_form_ik", IkMethod::ClosedForm, FixtureConfig::default()),
+    ] {
+        let cfg = PlannerConfig { ik, fixtures: fx, ..PlannerConfig::default() };
         let mut p = Planner::new(&cfg, &m).expect("default config");
         // synchronise first so the benchmark measures the tracking cycle
         for (f, h) in data.iter().take(64) {

@@ -38,6 +38,20 @@ pub enum CylinderLaw {
     Rate,
 }
 
+/// What the virtual coupling F_h = −k_h (x_h − x_b) (Eq. 7.2) pulls the handle towards.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum CouplingTarget {
+    /// The measured bucket pose x_m (§7.1: the spring "couples the motion of the haptic display
+    /// to the motion of the bucket"): workspace limits, flow limits, stall and impedance shaping
+    /// are all felt. Reported as `HapticFeedback::bucket_pose`.
+    #[default]
+    Measured,
+    /// The achievable pose of the constrained IK this cycle: only the workspace (and fixtures)
+    /// are felt, as a pure geometric virtual fixture (Fig. 7.15); the machine's lag is not.
+    Achievable,
+}
+
 /// Weights and budget of the gradient IK (Eq. 3.47).
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -94,6 +108,8 @@ pub struct PlannerConfig {
     /// 5 cm/s, 5 cm/s, 0.2 rad/s — slow enough that the position law never sees a step.
     /// Ranges (0, 10].
     pub sync_speed: [f64; 4],
+    /// What the coupling pulls towards (and what `bucket_pose` reports).
+    pub coupling_target: CouplingTarget,
     /// Virtual-coupling stiffness k_h of Eq. 7.2 `[tangential (N/m), r (N/m), z (N/m), φ (N·m/rad)]`.
     /// Ranges [0, 1e7].
     pub coupling_stiffness: [f64; 4],
@@ -136,6 +152,7 @@ impl Default for PlannerConfig {
             gradient: GradientConfig::default(),
             cylinder_law: CylinderLaw::Position,
             sync_speed: [0.1, 0.05, 0.05, 0.2],
+            coupling_target: CouplingTarget::Measured,
             coupling_stiffness: [80e3, 80e3, 80e3, 2e3],
             max_task_speed: [2.0, 2.0, 2.0, 4.0],
             max_actuator_speed: [2.0, 1.0, 1.0, 1.0],

@@ -19,7 +19,7 @@ pub mod fixtures;
 pub mod planner;
 pub mod shaping;
 
-pub use config::{CylinderLaw, GradientConfig, IkMethod, PlannerConfig, PlannerConfigError};
+pub use config::{CouplingTarget, CylinderLaw, GradientConfig, IkMethod, PlannerConfig, PlannerConfigError};
 pub use fixtures::{FixtureConfig, ObjectFixture, TrenchFixture};
 pub use planner::{Planner, PlannerError, PlannerFaults, PlannerState, PlannerTrace, saturate_coupling};
 pub use shaping::{ControllerChoice, ForceSource, ShapingConfig, beta, shaping_factors, stall_force};

@@ -13,6 +13,11 @@
 //! frame and a fresh haptic command have been processed without a fault, then `Healthy` (the
 //! watchdog releases its hold only then); a rejected input makes it `Holding`.
 //!
+//! While the watchdog holds the machine (its verdict of the previous tick), the planner forgets
+//! its synchronisation every cycle, so the commanded pose stays at the measured one: when the
+//! hold is released (after another service restarted) motion resumes from where the machine
+//! stands, catching up with the handle at ≤ `sync_speed` — no jump.
+//!
 //! Without a haptic command (none yet, or older than [`COMMAND_STALE_TICKS`] ticks: the haptic
 //! process is gone) the planner publishes `CylinderMode::Hold` at the measured positions (spools
 //! neutral in the supervisor) and forgets its synchronisation, so the next command starts
@@ -31,12 +36,16 @@ use henre_machine::Machine;
 use henre_planner::{Planner, PlannerConfig};
 use henre_runtime::Runtime;
 use henre_shared_types::{
-    CylinderCommand, CylinderMode, HapticCommand, HapticFeedback, SensorFrame, ServiceId, ServiceState, sensor_bits,
-    topic,
+    CylinderCommand, CylinderMode, HapticCommand, HapticFeedback, SafetyState, SensorFrame, ServiceId, ServiceState,
+    sensor_bits, topic,
 };
 
 /// A haptic command older than this many ticks is treated as absent (the haptic process died).
 pub const COMMAND_STALE_TICKS: u64 = 20;
+
+/// A watchdog verdict older than this many ticks counts as a hold (the watchdog is gone; valve-io
+/// and the enable relay are neutral by themselves then).
+pub const VERDICT_STALE_TICKS: u64 = 5;
 
 #[derive(Clone, Copy, PartialEq, Eq)]
 enum Stage {
@@ -82,6 +91,8 @@ fn main() -> anyhow::Result<()> {
     // lockstep: the haptic command of tick k (the haptic process is clocked by the same frame);
     // real time: the newest one, not waited for
     let mut haptic = ipc.input::<HapticCommand>(topic::HAPTIC_COMMAND, 0)?.awaited_if(ls);
+    // the watchdog's verdict of the previous tick (awaited in lockstep: deterministic)
+    let mut safety = ipc.input::<SafetyState>(topic::SAFETY_STATE, 1)?.awaited_if(ls);
     let mut out = ipc.output::<CylinderCommand>(topic::CYLINDER_COMMAND, ServiceId::Planner)?;
     let mut fb_out = ipc.output::<HapticFeedback>(topic::HAPTIC_FEEDBACK, ServiceId::Planner)?;
     let missing_command = rt.telemetry.counter("missing_command_cycles");
@@ -92,7 +103,7 @@ fn main() -> anyhow::Result<()> {
     if stage == Stage::PassThrough {
         tracing::warn!("planner running as the pass-through benchmark stage (holds the measured pose)");
     }
-    while let Some(tick) = cycle.next(&mut [&mut sensors, &mut haptic])? {
+    while let Some(tick) = cycle.next(&mut [&mut sensors, &mut haptic, &mut safety])? {
         let Some(s) = sensors.get(&tick).copied() else {
             // no sensor frame (real time: none yet): nothing to plan from, the supervisor holds
             cycle.set_state(ServiceState::Syncing);
@@ -110,6 +121,10 @@ fn main() -> anyhow::Result<()> {
             continue;
         }
         let fresh = haptic.get(&tick).copied().filter(|h| tick.k.saturating_sub(h.header.tick) <= COMMAND_STALE_TICKS);
+        // held (or no verdict yet): re-synchronise from the measured pose every cycle
+        if safety.get(&tick).is_none_or(|v| v.hold != 0 || tick.k.saturating_sub(v.header.tick) > VERDICT_STALE_TICKS) {
+            planner.reset();
+        }
         match fresh {
             Some(h) => {
                 let before = planner.faults().total();

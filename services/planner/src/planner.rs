@@ -14,14 +14,15 @@
 //! | 5 | [`Planner::constrain`] | constrained IK of x_c → Θ_d, achievable x_b, active limits; constrained velocity mapping of v_c | §3.2.4, Eq. 3.47–3.65, Fig. 3.6–3.7 |
 //! | 6 | *impedance shaping* | **extension point (issue 7)**: β (Eq. 7.9–7.11) on v_dc from the bucket-force estimate (Ch. 5, Eq. 5.36–5.38); today β = 1 | Eq. 7.9–7.11 |
 //! | 7 | [`Planner::to_cylinder`] | y_d = f(Θ_d), v_d = (∂y/∂θ) Θ̇_d, saturated; position (Eq. 4.49) or rate mode | Eq. 3.76–3.122, 4.49 |
-//! | 8 | [`Planner::feedback`] | virtual coupling F_h = −k_h (x_h − x_b), active constraints, SYNCED | Eq. 7.2 |
+//! | 8 | [`Planner::feedback`] | virtual coupling F_h = −k_h (x_h − x_b) towards the measured (default) or achievable pose, + direct force feed-forward, saturated; active constraints, SYNCED | Eq. 7.2, 7.5 |
 //!
-//! Stage 6 note: the shaped command of Eq. 7.11 is v″_dc = β v_dc with v_dc the *full*
-//! cylinder command including the position term. With [`CylinderLaw::Position`] the position
-//! term is added by the supervisor (Eq. 4.49), so shaping there means scaling `v_d` and the
-//! supervisor's K_p (or sending rate mode with v_dc computed here from the measured y, which
-//! [`PlannerTrace::measured_actuators`] makes available). Passivity (§7.5) and the direct
-//! force feed-forward (Eq. 7.5) act on the haptic side and fill `feedforward_force` in stage 8.
+//! Stage 6: the shaped command of Eq. 7.11 is v″_dc = β v_dc with v_dc the *full* corrected
+//! command including the position term. β is computed in task space from v_dc = v_b + k_p
+//! (x_b − x_m) (Eq. 7.1) and F_e (the pressure estimate of stage 1, or the load cell); with
+//! [`CylinderLaw::Position`] the supervisor adds the position term (Eq. 4.49), so stage 7 sends
+//! y″_d = y + β (y_d − y) and v″_d = β v_d, which scales the supervisor's whole v_dc by β.
+//! Passivity (§7.5) acts on the haptic side; the direct force feed-forward (Eq. 7.5) is added
+//! here in stage 8 when the command asks for it.
 //!
 //! Task velocities at the interface (`HapticCommand::task_velocity`) are `[θ̇ (rad/s), ṙ, ż, φ̇]`;
 //! inside, the machine's convention `[v_θ = r θ̇ (m/s), ṙ, ż, φ̇]` is used for the velocity
@@ -41,7 +42,7 @@ use henre_shared_types::{
     ShapingController, constraint_bits, feedback_flags, haptic_flags, sensor_bits,
 };
 
-use crate::config::{CylinderLaw, IkMethod, PlannerConfig, PlannerConfigError};
+use crate::config::{CouplingTarget, CylinderLaw, IkMethod, PlannerConfig, PlannerConfigError};
 use crate::shaping::{ForceSource, shaping_factors};
 
 /// Why a planner could not be built.
@@ -460,9 +461,13 @@ impl Planner {
         })
     }
 
-    /// Stage 8: the virtual coupling towards the achievable pose x_b (Eq. 7.2).
+    /// Stage 8: the virtual coupling towards x_b (Eq. 7.2): the measured pose or the achievable
+    /// one ([`CouplingTarget`]).
     fn feedback(&self, h: &HapticCommand, synced: bool) -> HapticFeedback {
-        let x_b = self.trace.achievable_pose;
+        let x_b = match self.config.coupling_target {
+            CouplingTarget::Measured => self.trace.measured_pose,
+            CouplingTarget::Achievable => self.trace.achievable_pose,
+        };
         let k = self.config.coupling_stiffness;
         let e = [
             x_b[1] * wrap_angle(h.task_position[0] - x_b[0]),

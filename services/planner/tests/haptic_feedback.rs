@@ -8,7 +8,7 @@ use common::{PHI, command, frame_at, frame_at_joints, joints_at};
 use henre_force::{ForceParams, WrenchPoint};
 use henre_machine::{CylinderId, Machine};
 use henre_planner::{
-    ControllerChoice, FixtureConfig, ObjectFixture, Planner, PlannerConfig, ShapingConfig, TrenchFixture,
+    ControllerChoice, CouplingTarget, FixtureConfig, ObjectFixture, Planner, PlannerConfig, ShapingConfig, TrenchFixture,
 };
 use henre_shared_types::{SensorFrame, ShapingController, constraint_bits, haptic_flags};
 
@@ -174,12 +174,35 @@ fn feedforward_adds_the_reaction_of_the_bucket_force_and_the_coupling_saturates(
 }
 
 #[test]
+fn stall_is_felt_through_the_coupling_to_the_measured_pose() {
+    // default coupling target: the measured bucket. A machine that does not move (stalled, or
+    // β = 0) while the handle moves on gives a force growing with the distance, pointing back
+    let m = Machine::jd47();
+    let mut p = Planner::new(&PlannerConfig::default(), &m).unwrap();
+    let f = frame_at(&m, 1.9, 0.4, PHI, 1);
+    let mut last = 0.0;
+    for k in 1..=200u64 {
+        let z = 0.4 - 0.2e-3 * k as f64;
+        let (_, fb) = p.step(&f, &command([0.0, 1.9, z, PHI], [0.0, 0.0, -0.2, 0.0], true, k));
+        assert_eq!(fb.bucket_pose, p.trace().measured_pose);
+        let k_h = p.config().coupling_stiffness[2];
+        assert!((fb.coupling_force[2] - k_h * (0.4 - z)).abs() < 1e-6 * k_h, "k {k}: {:?}", fb.coupling_force);
+        assert!(fb.coupling_force[2] > last);
+        last = fb.coupling_force[2];
+    }
+}
+
+#[test]
 fn workspace_fixture_path_runs_along_the_edge() {
     // Fig. 7.15: the handle moves down a vertical line outside the reach; x_b slides along the
     // edge (stick at its maximum: the wrist on a circle about the boom pin), the coupling force
     // points from the handle back to x_b.
     let m = Machine::jd47();
-    let cfg = PlannerConfig { coupling_force_limit_n: 1e7, ..PlannerConfig::default() };
+    let cfg = PlannerConfig {
+        coupling_force_limit_n: 1e7,
+        coupling_target: CouplingTarget::Achievable,
+        ..PlannerConfig::default()
+    };
     let mut p = Planner::new(&cfg, &m).unwrap();
     let f = frame_at(&m, 2.2, 0.4, PHI, 1);
     let mut k = 1u64;
@@ -225,6 +248,7 @@ fn trench_fixture_keeps_the_tip_on_the_floor_and_slides_along_it() {
     let floor = 0.35 + tip_dz; // the tip's floor where the wrist is at z = 0.35
     let cfg = PlannerConfig {
         coupling_force_limit_n: 1e7,
+        coupling_target: CouplingTarget::Achievable,
         fixtures: FixtureConfig {
             trench: Some(TrenchFixture {
                 floor_z_m: floor,
@@ -271,6 +295,7 @@ fn object_fixture_keeps_the_tip_out_of_the_disc() {
     let (tr, tz) = tip(start);
     let obj = ObjectFixture { r_m: tr, z_m: tz - 0.25, radius_m: 0.15, swing_rad: 0.0, swing_half_width_rad: 0.5 };
     let cfg = PlannerConfig {
+        coupling_target: CouplingTarget::Achievable,
         fixtures: FixtureConfig { trench: None, objects: vec![obj] },
         ..PlannerConfig::default()
     };

@@ -5,7 +5,7 @@ mod common;
 
 use common::{PHI, command, frame_at, frame_at_joints, joints_at};
 use henre_machine::{ControlPoint, Machine, TaskPose};
-use henre_planner::{IkMethod, Planner, PlannerConfig, PlannerState};
+use henre_planner::{CouplingTarget, IkMethod, Planner, PlannerConfig, PlannerState};
 use henre_shared_types::{CylinderMode, MotionMode, constraint_bits, feedback_flags, haptic_flags};
 
 fn planner(ik: IkMethod) -> Planner {
@@ -103,7 +103,11 @@ fn cylinder_velocity_is_the_derivative_of_the_cylinder_position() {
 fn beyond_the_workspace_the_coupling_pulls_back_to_the_edge() {
     let m = Machine::jd47();
     // unsaturated coupling here (the saturation has its own test)
-    let cfg = PlannerConfig { coupling_force_limit_n: 1e7, ..PlannerConfig::default() };
+    let cfg = PlannerConfig {
+        coupling_force_limit_n: 1e7,
+        coupling_target: CouplingTarget::Achievable,
+        ..PlannerConfig::default()
+    };
     let mut p = Planner::new(&cfg, &m).unwrap();
     let f = frame_at(&m, 2.2, 0.4, PHI, 1);
     // synchronise at the measured pose, then the handle moves out in r at 0.2 m/s to r = 3 m

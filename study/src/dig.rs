@@ -1,0 +1,288 @@
+//! The human-factors study of §7.3 in simulation: the seeded simulated operator
+//! (`henre_haptic::SimulatedOperator`) digs a trench with a buried object through the haptic
+//! interface → planner (impedance shaping full / half / off) → supervisor → valve-io gate →
+//! plant in soil, in process (`henre-closed-loop`), and the trial's metrics of Tables 7.4–7.6
+//! are taken from the plant's ground truth and the soil's contact log.
+//!
+//! Per tick: the interface gets the planner's feedback of the previous tick, the operator's
+//! handle sample, and gives the task command (with the controller of the trial) and the device
+//! force, which the operator feels from then on; the operator sees the bucket pose, the bucket
+//! fill and the ground under the tip (the simulator's display, §6.3).
+//!
+//! Metrics (all N unless stated; "‖F‖" is the magnitude of the true (F_r, F_z) of the bucket on
+//! soil and objects):
+//! - `object_largest_peak_n`: the largest contact-force peak on any buried object (0 if never
+//!   touched); `object_all_peaks_mean_n`: mean peak over every contact episode (0 if none);
+//!   `object_hits`: episodes.
+//! - `digging_peak_mean_n`: mean over the operator's passes (penetrate → curl) of the peak ‖F‖
+//!   while no object is touched; `digging_force_mean_n`: mean ‖F‖ in soil, no object contact.
+//! - `productivity_m3_per_min`: soil removed from the trench per minute of the trial.
+//! - `haptic_force_mean_n`: mean magnitude of the displayed handle force while engaged.
+//! - `detected` (bool), `detection_time_s`, `first_contact_s`.
+
+use henre_closed_loop::{ClosedLoop, LoopConfig, LoopError, SourceCommand};
+use henre_haptic::operator::{DigPhase, Scene};
+use henre_haptic::{HapticConfig, HapticDevice, HapticInterface, OperatorConfig, SimulatedOperator};
+use henre_machine::{ControlPoint, Machine};
+use henre_plot::{Panel, Series, panels_png};
+pub use henre_shared_types::ShapingController;
+use henre_sim_plant::dig::{DigParams, start_actuators};
+use henre_sim_plant::soil::{BuriedPlaneConfig, Soil, SoilConfig};
+use henre_sim_plant::{Fidelity, PlantConfig};
+use serde::Serialize;
+
+/// Errors of a trial.
+#[derive(Debug, thiserror::Error)]
+pub enum DigError {
+    #[error(transparent)]
+    Loop(#[from] LoopError),
+    #[error("{0}")]
+    Config(String),
+    #[error("plot: {0}")]
+    Plot(#[from] henre_plot::PlotError),
+}
+
+/// One trial's set-up.
+#[derive(Clone, Debug)]
+pub struct TrialConfig {
+    pub controller: ShapingController,
+    pub seed: u64,
+    pub fidelity: Fidelity,
+    /// Buried planes (default: one 40 cm slab 25 cm under the surface at r = 2.15 m).
+    pub objects: Vec<BuriedPlaneConfig>,
+    /// Dig cycles of the operator.
+    pub cycles: u32,
+    /// Longest trial (s).
+    pub max_duration_s: f64,
+    /// Operator skill and aggressiveness.
+    pub skill: f64,
+    pub aggressiveness: f64,
+    /// Keep per-tick series for plots (every 10th tick).
+    pub keep_series: bool,
+}
+
+impl Default for TrialConfig {
+    fn default() -> Self {
+        Self {
+            controller: ShapingController::Full,
+            seed: 1,
+            fidelity: Fidelity::Hifi,
+            objects: vec![default_object()],
+            cycles: 3,
+            max_duration_s: 120.0,
+            skill: 0.5,
+            aggressiveness: 0.6,
+            keep_series: false,
+        }
+    }
+}
+
+/// The default buried object of the study.
+pub fn default_object() -> BuriedPlaneConfig {
+    BuriedPlaneConfig { r_m: 2.15, depth_m: 0.25, angle_rad: 0.0, length_m: 0.4, thickness_m: 0.1 }
+}
+
+/// One trial's metrics (the `henre dig --json` contract plus details).
+#[derive(Clone, Debug, Default, Serialize)]
+pub struct TrialMetrics {
+    pub controller: String,
+    pub seed: u64,
+    pub plant: String,
+    pub duration_s: f64,
+    pub cycles_completed: u32,
+    pub object_largest_peak_n: f64,
+    pub object_all_peaks_mean_n: f64,
+    pub object_hits: u32,
+    pub digging_peak_mean_n: f64,
+    pub digging_force_mean_n: f64,
+    pub passes: u32,
+    pub removed_m3: f64,
+    pub productivity_m3_per_min: f64,
+    pub haptic_force_mean_n: f64,
+    pub detected: bool,
+    pub detection_time_s: Option<f64>,
+    pub first_contact_s: Option<f64>,
+    pub beta_rz_mean_in_soil: f64,
+    pub planner_faults: u64,
+    pub wall_seconds: f64,
+}
+
+/// Per-tick series (every 10th tick) for the figure.
+#[derive(Clone, Debug, Default)]
+pub struct TrialSeries {
+    pub t: Vec<f64>,
+    pub force_true_n: Vec<f64>,
+    pub force_estimate_n: Vec<f64>,
+    pub object_force_n: Vec<f64>,
+    pub beta_rz: Vec<f64>,
+    pub beta_phi: Vec<f64>,
+    pub haptic_force_n: Vec<f64>,
+    pub tip_r: Vec<f64>,
+    pub tip_z: Vec<f64>,
+}
+
+pub fn controller_name(c: ShapingController) -> &'static str {
+    match c {
+        ShapingController::Off => "off",
+        ShapingController::Half => "half",
+        ShapingController::Full => "full",
+    }
+}
+
+/// Run one trial.
+pub fn run_trial(machine: &Machine, cfg: &TrialConfig) -> Result<(TrialMetrics, TrialSeries), DigError> {
+    if !(cfg.max_duration_s > 0.0 && cfg.max_duration_s <= 3600.0) {
+        return Err(DigError::Config(format!("max duration {} s is not in (0, 3600]", cfg.max_duration_s)));
+    }
+    let mut soil_cfg = SoilConfig::default();
+    soil_cfg.objects.planes = cfg.objects.clone();
+    soil_cfg.validate().map_err(|e| DigError::Config(format!("soil: {e}")))?;
+    let mut soil = Soil::new(&soil_cfg).map_err(|e| DigError::Config(format!("soil: {e}")))?;
+    let mut plant = PlantConfig::with_fidelity(cfg.fidelity);
+    plant.initial.actuators =
+        Some(start_actuators(machine, &DigParams::default()).map_err(|e| DigError::Config(e.to_string()))?);
+    let lc = LoopConfig { plant, ..LoopConfig::default() };
+    let mut cl = ClosedLoop::new(&lc, machine, cfg.seed)?;
+    let hc = HapticConfig::default();
+    let mut iface = HapticInterface::new(&hc).map_err(|e| DigError::Config(e.to_string()))?;
+    iface.set_controller(cfg.controller);
+    let mut ocfg = OperatorConfig {
+        seed: cfg.seed,
+        skill: cfg.skill,
+        aggressiveness: cfg.aggressiveness,
+        stop_on_detection: false,
+        ..OperatorConfig::default()
+    };
+    ocfg.task.cycles = cfg.cycles;
+    ocfg.task.ground_z_m = soil_cfg.ground.surface_z_m;
+    let mut op = SimulatedOperator::new(&ocfg, &hc.mapping).map_err(|e| DigError::Config(e.to_string()))?;
+    let capacity = soil.capacity_m3();
+    let steps = (cfg.max_duration_s / henre_closed_loop::chain::PERIOD_S).round() as u64;
+    let mut series = TrialSeries::default();
+    let (mut hf_sum, mut hf_n) = (0.0, 0u64);
+    let (mut dig_sum, mut dig_n) = (0.0, 0u64);
+    let (mut beta_sum, mut beta_n) = (0.0, 0u64);
+    let mut pass_peaks: Vec<f64> = Vec::new();
+    let mut in_pass = false;
+    let mut duration = cfg.max_duration_s;
+    let start = std::time::Instant::now();
+    for k in 0..steps {
+        // what the display shows: fill and the ground under the tip
+        let q = cl.last().truth.joint_position;
+        let tip = machine.forward(&q, ControlPoint::Distal);
+        let scene = Scene { bucket_fill: soil.bucket_m3() / capacity, ground_z_m: soil.profile().surface_at(tip.r) };
+        op.set_scene(&scene);
+        let mut display_force = [0.0; 3];
+        let mut engaged = false;
+        let mut cmd = |t: f64, _: &_, fb: &_| {
+            iface.offer_feedback(fb, t);
+            let sample = op.read(t);
+            let out = iface.step(&sample, t);
+            op.display(&out.display, t);
+            display_force = out.display.force_n;
+            engaged = out.display.engaged;
+            SourceCommand::Task(out.command)
+        };
+        let s = *cl.step_with(&mut cmd, &mut soil);
+        let tr = cl.planner.trace();
+        let f = s.truth.bucket_force[0].hypot(s.truth.bucket_force[1]);
+        let hf = (display_force[0].powi(2) + display_force[1].powi(2) + display_force[2].powi(2)).sqrt();
+        if engaged {
+            hf_sum += hf;
+            hf_n += 1;
+        }
+        let phase = op.phase();
+        let digging = matches!(phase, DigPhase::Penetrate | DigPhase::Drag | DigPhase::BackOff);
+        if digging && !in_pass {
+            pass_peaks.push(0.0);
+        }
+        in_pass = digging;
+        if s.truth.soil_contact != 0 && s.truth.object_contact == 0 {
+            dig_sum += f;
+            dig_n += 1;
+            beta_sum += tr.beta[0];
+            beta_n += 1;
+            if in_pass && let Some(p) = pass_peaks.last_mut() {
+                *p = p.max(f);
+            }
+        }
+        if cfg.keep_series && k % 10 == 0 {
+            series.t.push(s.time_s);
+            series.force_true_n.push(f);
+            series.force_estimate_n.push(tr.force_estimate[0].hypot(tr.force_estimate[1]));
+            series.object_force_n.push(s.truth.object_force_n);
+            series.beta_rz.push(tr.beta[0]);
+            series.beta_phi.push(tr.beta[1]);
+            series.haptic_force_n.push(hf);
+            series.tip_r.push(tip.r);
+            series.tip_z.push(tip.z);
+        }
+        if phase == DigPhase::Done {
+            duration = s.time_s;
+            break;
+        }
+    }
+    let episodes: Vec<_> = soil.all_episodes().collect();
+    let largest = episodes.iter().map(|e| e.peak_force_n).fold(0.0, f64::max);
+    let all_mean = if episodes.is_empty() {
+        0.0
+    } else {
+        episodes.iter().map(|e| e.peak_force_n).sum::<f64>() / episodes.len() as f64
+    };
+    let first_contact = (0..cfg.objects.len())
+        .filter_map(|i| soil.object_stats(i).and_then(|s| s.first_contact_s))
+        .fold(None, |a: Option<f64>, b| Some(a.map_or(b, |a| a.min(b))));
+    let passes: Vec<f64> = pass_peaks.into_iter().filter(|p| *p > 0.0).collect();
+    let stats = *op.stats();
+    let removed = soil.removed_m3();
+    let m = TrialMetrics {
+        controller: controller_name(cfg.controller).into(),
+        seed: cfg.seed,
+        plant: cfg.fidelity.name().into(),
+        duration_s: duration,
+        cycles_completed: stats.cycles_completed,
+        object_largest_peak_n: largest,
+        object_all_peaks_mean_n: all_mean,
+        object_hits: episodes.len() as u32,
+        digging_peak_mean_n: if passes.is_empty() { 0.0 } else { passes.iter().sum::<f64>() / passes.len() as f64 },
+        digging_force_mean_n: if dig_n > 0 { dig_sum / dig_n as f64 } else { 0.0 },
+        passes: passes.len() as u32,
+        removed_m3: removed,
+        productivity_m3_per_min: removed / (duration / 60.0),
+        haptic_force_mean_n: if hf_n > 0 { hf_sum / hf_n as f64 } else { 0.0 },
+        detected: stats.detection.is_some(),
+        detection_time_s: stats.detection.map(|d| d.time_s),
+        first_contact_s: first_contact,
+        beta_rz_mean_in_soil: if beta_n > 0 { beta_sum / beta_n as f64 } else { 1.0 },
+        planner_faults: cl.planner.faults().total(),
+        wall_seconds: start.elapsed().as_secs_f64(),
+    };
+    Ok((m, series))
+}
+
+/// The figure of one trial: force (true, estimate, on the object), β, haptic force, tip path.
+pub fn plot_trial(path: &std::path::Path, title: &str, s: &TrialSeries) -> Result<(), DigError> {
+    let kn = |v: &[f64]| v.iter().map(|x| x * 1e-3).collect::<Vec<_>>();
+    let (ft, fe, fo) = (kn(&s.force_true_n), kn(&s.force_estimate_n), kn(&s.object_force_n));
+    let panels = [
+        Panel::new(
+            "bucket force ‖(F_r, F_z)‖",
+            "kN",
+            vec![
+                Series::line("true", &s.t, &ft),
+                Series::dashed("estimate F̂_e", &s.t, &fe),
+                Series::line("on object", &s.t, &fo),
+            ],
+        ),
+        Panel::new(
+            "impedance shaping β",
+            "β",
+            vec![Series::line("β (r, z)", &s.t, &s.beta_rz), Series::dashed("β φ", &s.t, &s.beta_phi)],
+        )
+        .y_range(-0.05, 1.05),
+        Panel::new("haptic force", "N", vec![Series::line("‖F_device‖", &s.t, &s.haptic_force_n)]),
+        Panel::new("bucket tip", "m", vec![Series::line("r", &s.t, &s.tip_r), Series::line("z", &s.t, &s.tip_z)]),
+    ];
+    panels_png(path, title, "time (s)", &panels, 1100, 220)?;
+    Ok(())
+}
