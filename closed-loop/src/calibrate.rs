@@ -94,15 +94,25 @@ pub fn calibrate_relief(
     })
 }
 
+/// One voltage's measured points and fitted curve: (label, Q, P, label, Q, P).
+type Curves = (String, Vec<f64>, Vec<f64>, String, Vec<f64>, Vec<f64>);
+
 /// P_s over Q_bypass per V_p (Fig. 4.14): the measured points and the fitted map's curves.
 pub fn plot_calibration(path: &Path, title: &str, out: &CalibrationOutcome) -> Result<(), CalibrationError> {
     let lpm = 60_000.0;
     let mut voltages: Vec<f64> = out.points.iter().map(|p| p.voltage_v).collect();
     voltages.sort_by(f64::total_cmp);
     voltages.dedup();
+    // the thesis's curves (3, 5, 7, 10 V and 2 V) if swept, else up to five spread over the sweep
+    let preferred: Vec<f64> = voltages.iter().copied().filter(|v| [2.0, 3.0, 5.0, 7.0, 10.0].contains(v)).collect();
+    let shown: Vec<f64> = if preferred.len() >= 3 || voltages.len() <= 5 {
+        if preferred.len() >= 3 { preferred } else { voltages.clone() }
+    } else {
+        (0..5).map(|k| voltages[k * (voltages.len() - 1) / 4]).collect()
+    };
     let q_max = out.map.bypass_nodes_m3s.last().copied().unwrap_or(35.0 / lpm);
-    let mut data: Vec<(String, Vec<f64>, Vec<f64>, String, Vec<f64>, Vec<f64>)> = Vec::new();
-    for &v in voltages.iter().filter(|v| [2.0, 3.0, 5.0, 7.0, 10.0].contains(v)) {
+    let mut data: Vec<Curves> = Vec::new();
+    for &v in &shown {
         let (px, py): (Vec<f64>, Vec<f64>) =
             out.points.iter().filter(|p| p.voltage_v == v).map(|p| (p.bypass_m3s * lpm, p.pressure_pa * 1e-6)).unzip();
         let (fx, fy): (Vec<f64>, Vec<f64>) = (0..=70)

@@ -335,6 +335,18 @@ fn percentile(x: &mut [f64], q: f64) -> f64 {
     x[k]
 }
 
+/// Mean error y_d − y of `actuator` over [t0, t1] (s) and the mean desired velocity there:
+/// the steady ramp error of Fig. 4.33 (Eq. 4.52 for P-only control: e = Δ v / ((1 + Δ) K_p)).
+pub fn mean_error(samples: &[Sample], actuator: usize, t0: f64, t1: f64) -> Option<(f64, f64)> {
+    let (mut n, mut e, mut v) = (0u64, 0.0, 0.0);
+    for s in samples.iter().filter(|s| s.t >= t0 && s.t <= t1) {
+        e += s.y_d[actuator] - s.y[actuator];
+        v += s.v_d[actuator];
+        n += 1;
+    }
+    (n > 0).then(|| (e / n as f64, v / n as f64))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -370,16 +382,4 @@ mod tests {
         let m = compute(&s, 0.0, [0.8e-3; 4], 0.01);
         assert_eq!(m.rest_spool_sign_changes, [0, 2, 0, 0]);
     }
-}
-
-/// Mean error y_d − y of `actuator` over [t0, t1] (s) and the mean desired velocity there:
-/// the steady ramp error of Fig. 4.33 (Eq. 4.52 for P-only control: e = Δ v / ((1 + Δ) K_p)).
-pub fn mean_error(samples: &[Sample], actuator: usize, t0: f64, t1: f64) -> Option<(f64, f64)> {
-    let (mut n, mut e, mut v) = (0u64, 0.0, 0.0);
-    for s in samples.iter().filter(|s| s.t >= t0 && s.t <= t1) {
-        e += s.y_d[actuator] - s.y[actuator];
-        v += s.v_d[actuator];
-        n += 1;
-    }
-    (n > 0).then(|| (e / n as f64, v / n as f64))
 }

@@ -272,7 +272,7 @@ impl CylinderSource {
                 let total = leg_s * f64::from(legs);
                 let tc = t1.min(total);
                 let k = ((tc / leg_s).floor() as u32).min(legs.saturating_sub(1));
-                let sign = |j: u32| if j % 2 == 0 { 1.0 } else { -1.0 };
+                let sign = |j: u32| if j.is_multiple_of(2) { 1.0 } else { -1.0 };
                 // velocity in leg j: ramps from sign(j−1)·v (0 for j = 0) to sign(j)·v over blend
                 let vel_int = |j: u32, tau: f64| -> (f64, f64) {
                     let v_from = if j == 0 { 0.0 } else { sign(j - 1) * speed_m_s };

@@ -210,8 +210,8 @@ impl ReliefCalibration {
         if self.ticks_in_point == 0 && ok {
             // choose directions that keep each cylinder inside its stroke for the whole point
             let dwell = self.plan.settle_s + self.plan.measure_s;
-            for k in 0..2 {
-                let y = sensors.position[SECTIONS[k]];
+            for (k, &section) in SECTIONS.iter().enumerate() {
+                let y = sensors.position[section];
                 let (lo, hi) = self.stroke[k];
                 let speed_out = 0.5 * q_total / self.areas[k].cap_m2; // extending
                 let speed_in = 0.5 * q_total / self.areas[k].rod_m2; // retracting
@@ -234,8 +234,7 @@ impl ReliefCalibration {
         let mut c = self.neutral();
         c.relief_voltage = v_p.clamp(valve_limits::RELIEF_MIN_V, valve_limits::RELIEF_MAX_V);
         if ok {
-            for k in 0..2 {
-                let s = SECTIONS[k];
+            for (k, &s) in SECTIONS.iter().enumerate() {
                 let q = 0.5 * q_total * self.direction[k];
                 let spool = self.spools[s].spool_for_flow(q);
                 c.spool_voltage[s] = self.spools[s].voltage_from_spool(spool);
