@@ -15,9 +15,12 @@
 //! so that the bucket tip follows a carrot that walks through the dig cycle: approach above the
 //! start of the trench → penetrate → drag towards the machine at the cut depth → curl → lift →
 //! swing to the pile → dump → swing back, `cycles` times, each pass starting at the bottom the
-//! last one reached. The hand goal moves with the carrot's velocity mapped to the device plus a
-//! bounded visual correction towards where the bucket should be; the carrot does not run more
-//! than `max_lead_m` ahead of the bucket the person sees.
+//! last one reached. The hand goal is where the person believes the handle must be for the
+//! bucket to be at the carrot: an internal model of the mapping (its scales, and the offset
+//! learnt when the clutch closes — handle pose ↔ the bucket seen then) with a slow visual
+//! correction bounded to ±5 cm; the carrot does not run more than 0.2 m (0.3 rad swing, 0.5 rad
+//! bucket angle) ahead of the bucket the person sees, so a bucket held back is pushed with a
+//! bounded coupling stretch. The model is of position mode.
 //!
 //! **Reacting to force.** Perceived (delayed) handle force above the back-off threshold — a
 //! force peak — makes the person back off (lift and pull back a little for 0.4 s) and continue
@@ -325,8 +328,10 @@ const DELAY_LEN: usize = 1024;
 /// Perceived force below this counts as "nothing felt" (N).
 const TOUCH_N: f64 = 0.25;
 /// Visual correction gain (1/s) and its largest error (m, rad).
-const K_VISUAL: f64 = 2.0;
+const K_VISUAL: f64 = 0.3;
 const VISUAL_ERR_MAX: f64 = 0.15;
+/// Largest visual correction of the internal mapping model (m; twice that in rad).
+const MODEL_CORRECTION_MAX: f64 = 0.05;
 
 /// The simulated operator. A [`HapticDevice`]: `read` advances the person and the handle to
 /// `t_s`, `display` is the force the handle pushes with and the bucket shown on the screen.
@@ -375,7 +380,13 @@ pub struct SimulatedOperator {
     peak_armed: bool,
     detect_until: f64,
     stats: OperatorStats,
+    transitions: [(f64, DigPhase); MAX_TRANSITIONS],
+    n_transitions: usize,
+    model_offset: [f64; 4],
 }
+
+/// Phase transitions kept for the summary (the first ones; later ones are counted only).
+pub const MAX_TRANSITIONS: usize = 256;
 
 #[inline]
 fn ou(x: f64, a: f64, sigma: f64, xi: f64) -> f64 {
@@ -429,6 +440,9 @@ impl SimulatedOperator {
             peak_armed: true,
             detect_until: f64::NEG_INFINITY,
             stats: OperatorStats::default(),
+            transitions: [(0.0, DigPhase::Idle); MAX_TRANSITIONS],
+            n_transitions: 0,
+            model_offset: [0.0; 4],
         })
     }
 
@@ -443,6 +457,11 @@ impl SimulatedOperator {
 
     pub fn phase(&self) -> DigPhase {
         self.phase
+    }
+
+    /// The first [`MAX_TRANSITIONS`] phase changes `(time (s), phase entered)`.
+    pub fn transitions(&self) -> &[(f64, DigPhase)] {
+        &self.transitions[..self.n_transitions.min(MAX_TRANSITIONS)]
     }
 
     pub fn stats(&self) -> &OperatorStats {
@@ -503,6 +522,10 @@ impl SimulatedOperator {
     }
 
     fn enter(&mut self, phase: DigPhase) {
+        if self.n_transitions < MAX_TRANSITIONS {
+            self.transitions[self.n_transitions] = (self.t, phase);
+        }
+        self.n_transitions += 1;
         self.phase = phase;
         self.phase_t0 = self.t;
         self.stall_s = 0.0;
@@ -557,10 +580,10 @@ impl SimulatedOperator {
         // ---- force reactions
         if digging {
             // hard-contact cue: steep rise while the bucket stops although the person pushes
-            let rise = felt_mag - self.perceived_at(dt, 0.1);
+            let rise = felt_mag - self.perceived_at(dt, 0.2);
             let stopped = self.seen_speed < 0.3 * self.intended_speed.max(0.02);
             let full = self.scene.bucket_fill.is_finite() && self.scene.bucket_fill > 0.8;
-            if self.cue_armed && felt_mag > 0.5 * self.d.backoff_n && rise > 0.25 && stopped && !full {
+            if self.cue_armed && felt_mag > 0.5 * self.d.backoff_n && rise > 0.2 && stopped && !full {
                 self.cue_armed = false;
                 self.stats.hard_cues += 1;
                 if self.stats.first_cue_s.is_none() {
@@ -603,6 +626,10 @@ impl SimulatedOperator {
         match self.phase {
             DigPhase::Idle => {
                 if self.t >= self.cfg.engage_at_s && self.seen_valid {
+                    // the clutch closes: this handle pose is the bucket the person sees
+                    self.mapping.rehome(&self.p, &self.seen_pose);
+                    self.goal = self.p;
+                    self.model_offset = [0.0; 4];
                     self.enter(DigPhase::Approach);
                 }
             }
@@ -744,23 +771,28 @@ impl SimulatedOperator {
         }
     }
 
-    /// The hand goal follows the carrot (feedforward + bounded visual correction).
+    /// The hand goal: where the person believes the handle must be for the control point to be
+    /// at the carrot — its internal model of the mapping (the scales, and the offset learnt at
+    /// engagement, when the handle's pose and the bucket it sees coincide) — plus a slow,
+    /// bounded visual correction of that model from the difference between where the bucket
+    /// should be and where it is seen. A position target, so a bucket held back (soil, an
+    /// object, a workspace limit) is pushed with the coupling stretch to the carrot (which
+    /// itself stays within `max_lead` of the bucket), never with a wound-up hand.
     fn move_hand_goal(&mut self, dt: f64) {
         if !self.carrot_init || matches!(self.phase, DigPhase::Idle) {
             self.goal_v = [0.0; 4];
             return;
         }
         let (cp, cp_v) = self.control_point_of(&self.carrot, &self.carrot_v);
-        let mut task_v = [0.0; 4];
+        let mut target = [0.0; 4];
         for i in 0..4 {
             let e = (cp[i] - self.seen_pose[i]).clamp(-VISUAL_ERR_MAX, VISUAL_ERR_MAX);
-            task_v[i] = cp_v[i] + K_VISUAL * e;
+            let lim = if i == 0 || i == 3 { 2.0 * MODEL_CORRECTION_MAX } else { MODEL_CORRECTION_MAX };
+            self.model_offset[i] = (self.model_offset[i] + K_VISUAL * e * dt).clamp(-lim, lim);
+            target[i] = cp[i] + self.model_offset[i];
         }
-        let dv = self.mapping.device_velocity(&task_v);
-        for i in 0..4 {
-            self.goal_v[i] = dv[i];
-            self.goal[i] += dv[i] * dt;
-        }
+        self.goal = self.mapping.device_from_task(&target);
+        self.goal_v = self.mapping.device_velocity(&cp_v);
     }
 
     fn integrate_hand(&mut self, dt: f64) {

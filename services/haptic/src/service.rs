@@ -323,6 +323,7 @@ impl Backend {
                     "detected": s.detection.is_some(),
                     "detection_s": s.detection.map(|d| d.time_s),
                     "max_felt_force_n": s.max_felt_force_n,
+                    "transitions": o.transitions().iter().map(|(t, p)| serde_json::json!([t, format!("{p:?}")])).collect::<Vec<_>>(),
                 })
             }
             Backend::Udp(u) => {

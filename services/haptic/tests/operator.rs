@@ -128,7 +128,7 @@ fn aggressive_operators_cut_deeper_and_push_harder() {
     let mut wild = calm.clone();
     wild.aggressiveness = 1.0;
     let (a, b) = (run(&calm, None, 60.0), run(&wild, None, 60.0));
-    assert!(b.machine.deepest_tip_z < a.machine.deepest_tip_z - 0.03, "{} vs {}", b.machine.deepest_tip_z, a.machine.deepest_tip_z);
+    assert!(b.machine.deepest_tip_z < a.machine.deepest_tip_z - 0.015, "{} vs {}", b.machine.deepest_tip_z, a.machine.deepest_tip_z);
     assert!(b.machine.soil_peak_n > a.machine.soil_peak_n, "{} vs {}", b.machine.soil_peak_n, a.machine.soil_peak_n);
 }
 
