@@ -306,3 +306,40 @@ fn figures_of(names: &[&str]) {
         let _ = std::fs::remove_dir_all(&dir);
     }
 }
+
+#[test]
+fn electronic_ls_requests_the_windowed_max_plus_margin_and_p_s_follows() {
+    // §4.3.4 on the hifi plant: P_sd = clamp(MWMF(max P_LSi) + 1.05 MPa, 3.5, 12 MPa), the MWMF
+    // window at least (M−1)·L + 1 = 451 samples (0.5 s in 10 sub-intervals), decreases at most
+    // 10 MPa/s; P_s follows the request (measured P_s − P_sd 0.16 MPa mean on the boom sine).
+    let cfg = SupervisorConfig::default();
+    let ls = cfg.load_sense;
+    let min_window = 451;
+    for name in ["boom-sine-cl", "elbow-slow"] {
+        let o = run(name, Fidelity::Hifi, Controller::PiLead, RegulatorChoice::Els);
+        let s = &o.samples;
+        let mut below = 0usize;
+        let mut n = 0usize;
+        for k in min_window..s.len() {
+            let window_max = s[k + 1 - min_window..=k].iter().map(|x| x.p_sd_raw).fold(0.0, f64::max);
+            let floor = (window_max + ls.margin_pa).clamp(ls.floor_pa, ls.max_pa);
+            assert!(s[k].p_sd_mwmf >= floor - 1.0, "{name} t {}: P_sd {} < {floor}", s[k].t, s[k].p_sd_mwmf);
+            assert!(s[k].p_sd_mwmf <= ls.max_pa + 1.0 && s[k].p_sd_mwmf >= ls.floor_pa - 1.0);
+            let fall = s[k - 1].p_sd_mwmf - s[k].p_sd_mwmf;
+            assert!(fall <= ls.fall_rate_pa_s * 1e-3 + 1.0, "{name} t {}: fell {fall} Pa in one tick", s[k].t);
+            if s[k].t >= 1.0 {
+                n += 1;
+                if s[k].p_s < s[k].p_sd_mwmf - 0.3e6 {
+                    below += 1;
+                }
+            }
+        }
+        // P_s follows the request: allowed below it by more than 0.3 MPa on 1 % of the ticks
+        // (while it rises after a step of the demand); measured: never
+        assert!((below as f64) <= 0.01 * n as f64, "{name}: P_s < P_sd − 0.3 MPa on {below} of {n} ticks");
+        let m = &o.metrics;
+        assert!(m.ps_minus_request_mean_pa.abs() < 0.3e6, "{name}: {}", m.ps_minus_request_mean_pa);
+        // the demand does rise above the floor (the load is sensed), so the test is not vacuous
+        assert!(s.iter().any(|x| x.p_sd_mwmf > ls.floor_pa + 1e6), "{name}");
+    }
+}
