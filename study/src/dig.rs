@@ -24,6 +24,7 @@ use henre_closed_loop::{ClosedLoop, LoopConfig, LoopError, SourceCommand};
 use henre_haptic::operator::{DigPhase, Scene};
 use henre_haptic::{HapticConfig, HapticDevice, HapticInterface, OperatorConfig, SimulatedOperator};
 use henre_machine::{ControlPoint, Machine};
+use henre_planner::{CouplingTarget, PlannerConfig};
 use henre_plot::{Panel, Series, panels_png};
 pub use henre_shared_types::ShapingController;
 use henre_sim_plant::dig::{DigParams, start_actuators};
@@ -59,6 +60,8 @@ pub struct TrialConfig {
     pub aggressiveness: f64,
     /// Keep per-tick series for plots (every 10th tick).
     pub keep_series: bool,
+    /// What the planner's coupling pulls towards (and the operator sees).
+    pub coupling_target: CouplingTarget,
 }
 
 impl Default for TrialConfig {
@@ -73,6 +76,7 @@ impl Default for TrialConfig {
             skill: 0.5,
             aggressiveness: 0.6,
             keep_series: false,
+            coupling_target: CouplingTarget::Measured,
         }
     }
 }
@@ -104,6 +108,8 @@ pub struct TrialMetrics {
     pub first_contact_s: Option<f64>,
     pub beta_rz_mean_in_soil: f64,
     pub planner_faults: u64,
+    /// The planner's faults by kind `[sensor, command, kinematics]`.
+    pub planner_fault_kinds: [u64; 3],
     pub wall_seconds: f64,
 }
 
@@ -141,7 +147,8 @@ pub fn run_trial(machine: &Machine, cfg: &TrialConfig) -> Result<(TrialMetrics, 
     let mut plant = PlantConfig::with_fidelity(cfg.fidelity);
     plant.initial.actuators =
         Some(start_actuators(machine, &DigParams::default()).map_err(|e| DigError::Config(e.to_string()))?);
-    let lc = LoopConfig { plant, ..LoopConfig::default() };
+    let planner = PlannerConfig { coupling_target: cfg.coupling_target, ..PlannerConfig::default() };
+    let lc = LoopConfig { plant, planner, ..LoopConfig::default() };
     let mut cl = ClosedLoop::new(&lc, machine, cfg.seed)?;
     let hc = HapticConfig::default();
     let mut iface = HapticInterface::new(&hc).map_err(|e| DigError::Config(e.to_string()))?;
@@ -255,6 +262,10 @@ pub fn run_trial(machine: &Machine, cfg: &TrialConfig) -> Result<(TrialMetrics, 
         first_contact_s: first_contact,
         beta_rz_mean_in_soil: if beta_n > 0 { beta_sum / beta_n as f64 } else { 1.0 },
         planner_faults: cl.planner.faults().total(),
+        planner_fault_kinds: {
+            let f = cl.planner.faults();
+            [f.sensor, f.command, f.kinematics]
+        },
         wall_seconds: start.elapsed().as_secs_f64(),
     };
     Ok((m, series))
@@ -285,4 +296,50 @@ pub fn plot_trial(path: &std::path::Path, title: &str, s: &TrialSeries) -> Resul
     ];
     panels_png(path, title, "time (s)", &panels, 1100, 220)?;
     Ok(())
+}
+
+/// Means over seeds per controller (Tables 7.4–7.6 layout).
+#[derive(Clone, Debug, Default, Serialize)]
+pub struct ControllerSummary {
+    pub controller: String,
+    pub trials: usize,
+    pub object_largest_peak_n: f64,
+    pub object_all_peaks_mean_n: f64,
+    pub digging_peak_mean_n: f64,
+    pub digging_force_mean_n: f64,
+    pub productivity_m3_per_min: f64,
+    pub haptic_force_mean_n: f64,
+    pub detection_rate: f64,
+}
+
+/// Run every controller × seed; returns the trials and the per-controller means.
+pub fn run_study(
+    machine: &Machine,
+    base: &TrialConfig,
+    seeds: &[u64],
+) -> Result<(Vec<TrialMetrics>, Vec<ControllerSummary>), DigError> {
+    let mut trials = Vec::new();
+    let mut out = Vec::new();
+    for c in [ShapingController::Half, ShapingController::Full, ShapingController::Off] {
+        let mut ms = Vec::new();
+        for &seed in seeds {
+            let cfg = TrialConfig { controller: c, seed, keep_series: false, ..base.clone() };
+            ms.push(run_trial(machine, &cfg)?.0);
+        }
+        let n = ms.len().max(1) as f64;
+        let mean = |f: &dyn Fn(&TrialMetrics) -> f64| ms.iter().map(f).sum::<f64>() / n;
+        out.push(ControllerSummary {
+            controller: controller_name(c).into(),
+            trials: ms.len(),
+            object_largest_peak_n: mean(&|m| m.object_largest_peak_n),
+            object_all_peaks_mean_n: mean(&|m| m.object_all_peaks_mean_n),
+            digging_peak_mean_n: mean(&|m| m.digging_peak_mean_n),
+            digging_force_mean_n: mean(&|m| m.digging_force_mean_n),
+            productivity_m3_per_min: mean(&|m| m.productivity_m3_per_min),
+            haptic_force_mean_n: mean(&|m| m.haptic_force_mean_n),
+            detection_rate: mean(&|m| f64::from(u8::from(m.detected))),
+        });
+        trials.extend(ms);
+    }
+    Ok((trials, out))
 }

@@ -1,7 +1,8 @@
 //! `henre dig`: one simulated-operator trench (the human-factors study of §7.3).
 //!
 //! `henre dig --controller full|half|off --seed N [--plant hifi|reduced] [--object R,DEPTH,ANGLE,LENGTH]…
-//! [--cycles N] [--max-s S] [--skill X] [--aggressiveness X] [--out DIR] [--no-plot] [--json]`
+//! [--cycles N] [--max-s S] [--skill X] [--aggressiveness X] [--coupling measured|achievable]
+//! [--study SEEDS] [--out DIR] [--no-plot] [--json]`
 //!
 //! The seeded simulated operator digs `--cycles` passes of a trench with buried planes
 //! (`--object` r (m), depth below the surface (m), angle (rad), length (m); repeatable; default
@@ -22,6 +23,7 @@ use std::path::PathBuf;
 
 use anyhow::{Context, bail};
 use henre_machine::Machine;
+use henre_planner::CouplingTarget;
 use henre_study::dig::ShapingController;
 use henre_sim_plant::Fidelity;
 use henre_sim_plant::soil::BuriedPlaneConfig;
@@ -54,6 +56,13 @@ pub struct DigArgs {
     pub skill: f64,
     #[arg(long, default_value_t = 0.6)]
     pub aggressiveness: f64,
+    /// Coupling target of the planner: `measured` (the bucket; default) or `achievable`.
+    #[arg(long, default_value = "measured")]
+    pub coupling: String,
+    /// Study mode: every controller (half, full, off) × these seeds (comma list); prints the
+    /// per-controller means (Tables 7.4–7.6) instead of one trial; `--controller` is ignored.
+    #[arg(long, value_delimiter = ',', value_name = "LIST")]
+    pub study: Option<Vec<u64>>,
     #[arg(long, value_name = "DIR")]
     pub out: Option<PathBuf>,
     #[arg(long = "no-plot")]
@@ -104,7 +113,13 @@ pub fn run(a: DigArgs) -> anyhow::Result<()> {
     } else {
         a.objects.iter().map(|s| parse_object(s)).collect::<anyhow::Result<_>>()?
     };
+    let coupling_target = match a.coupling.as_str() {
+        "measured" => CouplingTarget::Measured,
+        "achievable" => CouplingTarget::Achievable,
+        c => bail!("--coupling `{c}`: expected `measured` or `achievable`"),
+    };
     let cfg = TrialConfig {
+        coupling_target,
         controller,
         seed: a.seed,
         fidelity,
@@ -116,6 +131,35 @@ pub fn run(a: DigArgs) -> anyhow::Result<()> {
         keep_series: !a.no_plot,
     };
     let machine = Machine::jd47();
+    if let Some(seeds) = &a.study {
+        if seeds.is_empty() || seeds.len() > 100 {
+            bail!("--study: expected 1 to 100 seeds");
+        }
+        let (trials, summary) = dig::run_study(&machine, &cfg, seeds)?;
+        if a.json {
+            println!("{}", serde_json::json!({ "mode": "in-process", "seeds": seeds, "summary": summary, "trials": trials }));
+            return Ok(());
+        }
+        println!("study ({} plant, in process, seeds {:?}): means per controller", a.plant, seeds);
+        println!(
+            "{:<6} {:>14} {:>14} {:>12} {:>12} {:>12} {:>10} {:>9}",
+            "ctrl", "obj largest N", "obj peaks N", "dig peak N", "dig mean N", "m³/min", "haptic N", "detected"
+        );
+        for s in &summary {
+            println!(
+                "{:<6} {:>14.0} {:>14.0} {:>12.0} {:>12.0} {:>12.3} {:>10.2} {:>9.2}",
+                s.controller,
+                s.object_largest_peak_n,
+                s.object_all_peaks_mean_n,
+                s.digging_peak_mean_n,
+                s.digging_force_mean_n,
+                s.productivity_m3_per_min,
+                s.haptic_force_mean_n,
+                s.detection_rate
+            );
+        }
+        return Ok(());
+    }
     let (m, series) = dig::run_trial(&machine, &cfg)?;
     let mut plot = None;
     if !a.no_plot {

@@ -1,0 +1,50 @@
+//! Small version of `henre dig` / the §7.3 study (the full one: `henre dig --study 1,2,3`, or the
+//! ignored test below): one short trench per controller with the simulated operator on the
+//! hifi plant, in process.
+
+use henre_machine::Machine;
+use henre_study::dig::{ShapingController, TrialConfig, run_study, run_trial};
+
+fn short(controller: ShapingController) -> TrialConfig {
+    TrialConfig { controller, seed: 2, cycles: 1, max_duration_s: 40.0, ..TrialConfig::default() }
+}
+
+#[test]
+fn one_pass_per_controller_is_seeded_and_shaping_yields() {
+    let m = Machine::jd47();
+    let (half, _) = run_trial(&m, &short(ShapingController::Half)).unwrap();
+    let (off, _) = run_trial(&m, &short(ShapingController::Off)).unwrap();
+    let (again, _) = run_trial(&m, &short(ShapingController::Half)).unwrap();
+    // same seed ⇒ same trial (wall time aside)
+    let strip = |mut t: henre_study::dig::TrialMetrics| {
+        t.wall_seconds = 0.0;
+        format!("{t:?}")
+    };
+    assert_eq!(strip(half.clone()), strip(again));
+    // the contract's figures exist and are sane
+    for t in [&half, &off] {
+        assert!(t.removed_m3 > 0.005, "{t:?}");
+        assert!(t.productivity_m3_per_min > 0.0 && t.digging_peak_mean_n > 500.0, "{t:?}");
+        assert!(t.haptic_force_mean_n > 0.0 && t.haptic_force_mean_n <= 3.3 + 1e-9, "{t:?}");
+        assert!(t.object_largest_peak_n >= t.object_all_peaks_mean_n, "{t:?}");
+        // no sensor or kinematic faults; the command faults are the operator's hand transient
+        // right after engaging (task speed beyond max_task_speed for ≈ 0.17 s → Hold)
+        assert_eq!((t.planner_fault_kinds[0], t.planner_fault_kinds[2]), (0, 0), "{t:?}");
+        assert!(t.planner_fault_kinds[1] < 500, "{t:?}");
+    }
+    // shaping acted in the soil with "half", never with "off", and the digging force is lower
+    assert!(half.beta_rz_mean_in_soil < 0.9 && off.beta_rz_mean_in_soil == 1.0, "{half:?} {off:?}");
+    assert!(half.digging_peak_mean_n < off.digging_peak_mean_n, "{} vs {}", half.digging_peak_mean_n, off.digging_peak_mean_n);
+}
+
+/// Tables 7.4–7.6 ordering over three seeds (≈ 2.5 min on one core).
+#[test]
+#[ignore]
+fn study_orders_half_full_off() {
+    let m = Machine::jd47();
+    let (_, s) = run_study(&m, &TrialConfig::default(), &[1, 2, 3]).unwrap();
+    let (half, full, off) = (&s[0], &s[1], &s[2]);
+    assert!(half.object_largest_peak_n < full.object_largest_peak_n && full.object_largest_peak_n < off.object_largest_peak_n, "{s:?}");
+    assert!(half.object_all_peaks_mean_n < full.object_all_peaks_mean_n && full.object_all_peaks_mean_n < off.object_all_peaks_mean_n, "{s:?}");
+    assert!(half.productivity_m3_per_min < full.productivity_m3_per_min && full.productivity_m3_per_min < off.productivity_m3_per_min, "{s:?}");
+}
