@@ -17,9 +17,17 @@ use henre_launcher::system::{RunOptions, System};
 use henre_launcher::{Backoff, Event};
 use henre_runtime::clock::monotonic_ns;
 use henre_runtime::{DeploymentFile, Ipc, Sample, ScopedPrefix, Tap};
-use henre_shared_types::{Heartbeat, PlantInputs, SafetyState, SensorFrame, ServiceId, ValveCommand, topic};
+use henre_shared_types::{
+    CylinderCommand, Heartbeat, PlantInputs, SafetyState, SensorFrame, ServiceId, ValveCommand, topic,
+};
 
 static SERIAL: Mutex<()> = Mutex::new(());
+
+/// The process-wide lock that runs system tests one at a time (taken by [`Harness`]; tests that
+/// start processes without a harness take it themselves).
+pub fn serial() -> MutexGuard<'static, ()> {
+    SERIAL.lock().unwrap_or_else(|e| e.into_inner())
+}
 
 /// One received sample with the probe's receive time (`CLOCK_MONOTONIC` ns).
 #[derive(Clone, Copy, Debug)]
@@ -37,6 +45,7 @@ pub struct Log {
     pub sensors: Vec<Rx<SensorFrame>>,
     pub valve: Vec<Rx<ValveCommand>>,
     pub heartbeats: Vec<Rx<Heartbeat>>,
+    pub cylinder: Vec<Rx<CylinderCommand>>,
 }
 
 impl Log {
@@ -58,6 +67,7 @@ pub struct Probe {
     sensors: Tap<SensorFrame>,
     valve: Tap<ValveCommand>,
     heartbeats: Tap<Heartbeat>,
+    cylinder: Tap<CylinderCommand>,
     pub log: Log,
     _ipc: Ipc,
 }
@@ -78,6 +88,7 @@ impl Probe {
             sensors: ipc.tap(topic::SENSOR_FRAME, 512)?,
             valve: ipc.tap(topic::VALVE_COMMAND, 512)?,
             heartbeats: ipc.tap(topic::HEARTBEAT, 512)?,
+            cylinder: ipc.tap(topic::CYLINDER_COMMAND, 512)?,
             log: Log::default(),
             _ipc: ipc,
         })
@@ -91,6 +102,7 @@ impl Probe {
         drain(&mut self.sensors, &mut self.log.sensors)?;
         drain(&mut self.valve, &mut self.log.valve)?;
         drain(&mut self.heartbeats, &mut self.log.heartbeats)?;
+        drain(&mut self.cylinder, &mut self.log.cylinder)?;
         Ok(())
     }
 }
@@ -128,6 +140,28 @@ impl Spec {
     }
 }
 
+impl Spec {
+    /// Every real service (no helpers): the sim-plant (hifi) starting with the wrist at the dig
+    /// path's start, valve-io, supervisor, planner, and the haptic process playing the scripted
+    /// dig cycle repeatedly; the watchdog requires all of them.
+    pub fn real_services() -> Self {
+        let all = vec![ServiceId::SimPlant, ServiceId::ValveIo, ServiceId::Supervisor, ServiceId::Planner, ServiceId::Haptic];
+        let mut services = vec![ServiceId::Watchdog];
+        services.extend(&all);
+        Self {
+            services,
+            required: all,
+            programs: vec![],
+            extra_args: vec![(
+                ServiceId::Haptic,
+                ["--device", "scripted", "--path", "dig", "--lead-in", "0.5", "--cycles", "100"].map(String::from).to_vec(),
+            )],
+            lockstep: false,
+            extra_toml: "initial_wrist_pose = [0.0, 2.1, 0.6, 1.2]\n".into(),
+        }
+    }
+}
+
 /// Fault-bench settings that tests assert against.
 pub const STALE_CYCLES: u32 = 3;
 pub const SAFETY_STALE_CYCLES: u32 = 5;
@@ -160,7 +194,7 @@ impl Harness {
     }
 
     fn start_with(tag: &str, spec: Spec, record: bool) -> anyhow::Result<Self> {
-        let serial = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+        let serial = serial();
         let prefix = ScopedPrefix::new(tag);
         let dir = std::env::temp_dir().join(format!("henre-systest-{tag}-{}", std::process::id()));
         let _ = std::fs::remove_dir_all(&dir);

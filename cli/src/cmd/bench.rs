@@ -6,7 +6,7 @@
 use std::path::PathBuf;
 
 use anyhow::Context;
-use henre_launcher::bench::{DEFAULT_PLANT_EXE, PipelineOptions, run_pipeline};
+use henre_launcher::bench::{DEFAULT_PLANT_EXE, PipelineOptions, PlannerStage, run_pipeline};
 use henre_runtime::StopFlag;
 
 #[derive(clap::Args, Debug)]
@@ -32,6 +32,10 @@ pub enum BenchCommand {
         plant: String,
         #[arg(long, default_value = "out/bench-pipeline")]
         run_dir: PathBuf,
+        /// The planner hop: the real planner (fed by the scripted dig cycle) or the pass-through
+        /// stand-in (IPC cost only).
+        #[arg(long, value_parser = ["planner", "pass-through"], default_value = "planner")]
+        planner: String,
         /// Print exactly one JSON object on stdout.
         #[arg(long)]
         json: bool,
@@ -40,13 +44,14 @@ pub enum BenchCommand {
 
 pub fn run(args: BenchArgs) -> anyhow::Result<()> {
     match args.command {
-        BenchCommand::Pipeline { seconds, baseline_seconds, plant_exe, plant, run_dir, json } => {
+        BenchCommand::Pipeline { seconds, baseline_seconds, plant_exe, plant, run_dir, planner, json } => {
             if !(seconds.is_finite() && seconds > 0.0 && baseline_seconds.is_finite() && baseline_seconds > 0.0) {
                 anyhow::bail!("--seconds and --baseline-seconds must be positive");
             }
             let stop = StopFlag::new();
             stop.install_signal_handlers().context("installing the Ctrl-C handler")?;
-            let opts = PipelineOptions { seconds, baseline_seconds, plant_exe, fidelity: plant, run_dir };
+            let planner_stage = if planner == "pass-through" { PlannerStage::PassThrough } else { PlannerStage::Planner };
+            let opts = PipelineOptions { seconds, baseline_seconds, plant_exe, fidelity: plant, run_dir, planner_stage };
             let r = run_pipeline(&opts, &stop, |m| eprintln!("henre bench pipeline: {m}"))?;
             let p = &r.pipeline;
             if json {

@@ -10,11 +10,14 @@
 //!   loopback, each stage a thread in a blocking `recv` (the thesis's transport), 232-byte
 //!   datagrams like the sample sizes.
 //!
-//! The pipeline runs real processes under the launcher: the watchdog, the plant (hifi),
-//! valve-io (which records the latency histogram), the supervisor and the planner as its
-//! documented pass-through stage (`henre-planner --stage pass-through`, which holds the
-//! measured pose: the planner library is not built yet). Missed cycles are the deadline misses
-//! the chain's processes report in their heartbeats during the measurement.
+//! The pipeline runs real processes under the launcher: the watchdog, the plant (hifi, starting
+//! with the wrist at the dig path's start), valve-io (which records the latency histogram), the
+//! supervisor, the planner (the real `Planner`: constrained IK in the loop) and the haptic
+//! process playing the scripted dig cycle over and over, so the arm moves during the whole
+//! measurement. `PipelineOptions::planner_stage = PassThrough` replaces the planner by its
+//! documented pass-through stage (`henre-planner --stage pass-through`, holds the measured
+//! pose; no haptic process) to isolate the IPC cost. Missed cycles are the deadline misses the
+//! chain's processes report in their heartbeats during the measurement.
 
 use std::net::UdpSocket;
 use std::path::PathBuf;
@@ -47,7 +50,20 @@ pub struct PipelineOptions {
     pub plant_exe: String,
     pub fidelity: String,
     pub run_dir: PathBuf,
+    pub planner_stage: PlannerStage,
 }
+
+/// What runs as the planner hop.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum PlannerStage {
+    /// The real planner, fed by the haptic process's scripted dig cycle.
+    Planner,
+    /// `henre-planner --stage pass-through` (no haptic process).
+    PassThrough,
+}
+
+/// Where the dig path starts (the Elbow's start, wrist `[θ, r, z, φ]`): the plant starts there.
+pub const DIG_START_WRIST_POSE: [f64; 4] = [0.0, 2.10, 0.60, 1.2];
 
 impl Default for PipelineOptions {
     fn default() -> Self {
@@ -57,6 +73,7 @@ impl Default for PipelineOptions {
             plant_exe: DEFAULT_PLANT_EXE.into(),
             fidelity: "hifi".into(),
             run_dir: PathBuf::from("out/bench-pipeline"),
+            planner_stage: PlannerStage::Planner,
         }
     }
 }
@@ -97,7 +114,7 @@ pub struct PipelineReport {
     pub udp_chain: Percentiles,
     pub seconds: f64,
     pub plant: String,
-    pub planner_stage: &'static str,
+    pub planner_stage: String,
 }
 
 /// One raw iceoryx2 hop at 1 kHz between two threads, for `seconds`.
@@ -229,12 +246,22 @@ pub fn run_pipeline(opts: &PipelineOptions, stop: &StopFlag, mut progress: impl 
     let mut file = bench_deployment().map_err(|e| LaunchError::Io(std::io::Error::other(e.to_string())))?;
     file.deployment.prefix = prefix.as_str().to_string();
     file.deployment.clock = ClockMode::Realtime;
-    file.deployment.services = ["watchdog", "sim-plant", "valve-io", "supervisor", "planner"].map(String::from).to_vec();
+    let real = opts.planner_stage == PlannerStage::Planner;
+    let mut services = vec!["watchdog", "sim-plant", "valve-io", "supervisor", "planner"];
+    if real {
+        services.push("haptic");
+    }
+    file.deployment.services = services.iter().map(|s| s.to_string()).collect();
     file.set_field(ServiceId::SimPlant, "fidelity", Value::String(opts.fidelity.clone()));
+    file.set_field(
+        ServiceId::SimPlant,
+        "initial_wrist_pose",
+        Value::Array(DIG_START_WRIST_POSE.iter().map(|x| Value::Float(*x)).collect()),
+    );
     file.set_field(
         ServiceId::Watchdog,
         "required",
-        Value::Array(["sim-plant", "valve-io", "supervisor", "planner"].map(|s| Value::String(s.into())).to_vec()),
+        Value::Array(services[1..].iter().map(|s| Value::String(s.to_string())).collect()),
     );
     let latency_file = opts.run_dir.join("latency.txt");
     let _ = std::fs::remove_file(&latency_file);
@@ -251,7 +278,11 @@ pub fn run_pipeline(opts: &PipelineOptions, stop: &StopFlag, mut progress: impl 
                 ServiceId::ValveIo,
                 vec!["--latency-out".into(), latency_file.display().to_string(), "--latency-skip-ms".into(), warmup_ms.to_string()],
             ),
-            (ServiceId::Planner, vec!["--stage".into(), "pass-through".into()]),
+            if real {
+                (ServiceId::Haptic, ["--device", "scripted", "--path", "dig", "--lead-in", "1", "--cycles", "1000"].map(String::from).to_vec())
+            } else {
+                (ServiceId::Planner, vec!["--stage".into(), "pass-through".into()])
+            },
         ],
         programs: vec![(ServiceId::SimPlant, plant.clone())],
         log_to_files: true,
@@ -299,7 +330,11 @@ pub fn run_pipeline(opts: &PipelineOptions, stop: &StopFlag, mut progress: impl 
         udp_chain: Percentiles::of(&udp),
         seconds: measured,
         plant: format!("{} ({})", plant.display(), opts.fidelity),
-        planner_stage: "pass-through (henre-planner --stage pass-through: the planner library is not built yet)",
+        planner_stage: if real {
+            "planner (henre-planner with the Planner library; henre-haptic playing the scripted dig cycle)".into()
+        } else {
+            "pass-through (henre-planner --stage pass-through: holds the measured pose, no haptic)".into()
+        },
     })
 }
 

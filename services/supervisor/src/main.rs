@@ -3,6 +3,7 @@
 //!
 //! Clocked by the sensor frame of tick k (lockstep trigger; in real time it wakes on the period
 //! boundary and spins briefly for it), with the planner's cylinder command of the same tick.
+//! A cylinder command older than [`COMMAND_STALE_TICKS`] is not used (neutral output, `Syncing`).
 //! The valve command carries `origin_ns` = the sensor frame's stamp (chain latency).
 //! The `[supervisor]` section of the deployment file is the library's `SupervisorConfig`;
 //! the machine comes from `[deployment].machine` (default: the embedded JD 47).
@@ -12,6 +13,10 @@ use henre_machine::Machine;
 use henre_runtime::Runtime;
 use henre_shared_types::{CylinderCommand, SensorFrame, ServiceId, ServiceState, ValveCommand, topic};
 use henre_supervisor::{Supervisor, SupervisorConfig};
+
+/// A cylinder command older than this many ticks is treated as absent (the planner is gone):
+/// neutral output, state `Syncing`.
+pub const COMMAND_STALE_TICKS: u64 = 3;
 
 fn main() -> anyhow::Result<()> {
     let rt = Runtime::start(ServiceId::Supervisor)?;
@@ -35,7 +40,7 @@ fn main() -> anyhow::Result<()> {
     rt.ready();
     while let Some(tick) = cycle.next(&mut [&mut sensors, &mut command])? {
         let s = sensors.get(&tick);
-        let c = command.get(&tick);
+        let c = command.get(&tick).filter(|c| tick.k.saturating_sub(c.header.tick) <= COMMAND_STALE_TICKS);
         let (mut v, origin, state) = match (s, c) {
             (Some(s), Some(c)) => {
                 let before = sup.faults();
