@@ -111,8 +111,9 @@ pub struct DigParams {
     pub dig_phi_rad: f64,
     pub curl_phi_rad: f64,
     pub dump_phi_rad: f64,
-    /// How far the tip rises during the curl (scooping).
+    /// How far the tip rises and moves in during the curl (scooping).
     pub curl_rise_m: f64,
+    pub curl_in_m: f64,
     /// Carry height (lift, swing, dump).
     pub carry_z_m: f64,
     /// Where the bucket is dumped: swing angle (outside the trench sector) and radius.
@@ -139,7 +140,7 @@ pub struct DigParams {
 
 impl DigParams {
     /// Length of the default cycle (s) (sum of the default `phase_s`).
-    pub const DEFAULT_CYCLE_S: f64 = 1.5 + 3.5 + 1.5 + 1.8 + 1.7 + 2.0 + 2.5;
+    pub const DEFAULT_CYCLE_S: f64 = 1.5 + 3.5 + 1.5 + 2.0 + 1.7 + 2.0 + 2.5;
 
     /// Length of one cycle (s).
     pub fn cycle_s(&self) -> f64 {
@@ -153,7 +154,7 @@ impl DigParams {
 
     /// Carry pose after the lift (over the trench, bucket curled).
     pub fn carry_pose(&self) -> TaskPose {
-        TaskPose::new(self.trench_theta_rad, self.r_near_m, self.carry_z_m, self.curl_phi_rad)
+        TaskPose::new(self.trench_theta_rad, self.r_near_m + 0.1, self.carry_z_m, self.curl_phi_rad)
     }
 
     /// Over the pile, bucket still curled.
@@ -186,6 +187,7 @@ impl DigParams {
         chk("curl_phi_rad", self.curl_phi_rad, 0.0, 3.2, "[0, 3.2]")?;
         chk("dump_phi_rad", self.dump_phi_rad, 0.0, 3.2, "[0, 3.2]")?;
         chk("curl_rise_m", self.curl_rise_m, 0.0, 0.5, "[0, 0.5]")?;
+        chk("curl_in_m", self.curl_in_m, 0.0, 0.5, "[0, 0.5]")?;
         chk("carry_z_m", self.carry_z_m, -1.0, 1.5, "[-1, 1.5]")?;
         chk("dump_theta_rad", self.dump_theta_rad, -1.5, 1.5, "[-1.5, 1.5]")?;
         chk("dump_r_m", self.dump_r_m, 1.0, 2.9, "[1.0, 2.9]")?;
@@ -221,12 +223,15 @@ impl DigParams {
             ("swing", self.over_pile_pose()),
             ("dump", self.dump_pose()),
             ("deepest cut", TaskPose::new(self.trench_theta_rad, self.r_near_m, self.z_min_m, self.dig_phi_rad)),
-            ("deepest curl", {
-                let end = [self.trench_theta_rad, self.r_near_m, self.z_min_m, self.dig_phi_rad];
-                let mut a = about_wrist(self.a4_m, &end, self.curl_phi_rad);
-                a[2] += self.curl_rise_m;
-                TaskPose::from_array(a)
-            }),
+            (
+                "deepest curl",
+                TaskPose::new(
+                    self.trench_theta_rad,
+                    self.r_near_m - self.curl_in_m,
+                    self.z_min_m + self.curl_rise_m,
+                    self.curl_phi_rad,
+                ),
+            ),
         ];
         let (lo, hi) = (machine.limits.min, machine.limits.max);
         for (what, pose) in fixed {
@@ -257,22 +262,23 @@ impl Default for DigParams {
     fn default() -> Self {
         Self {
             trench_theta_rad: 0.0,
-            r_far_m: 2.3,
+            r_far_m: 2.4,
             r_near_m: 1.7,
-            cut_depth_m: 0.18,
+            cut_depth_m: 0.19,
             z_min_m: -1.1,
             start_z_m: -0.2,
             dig_phi_rad: 1.7,
             curl_phi_rad: 0.8,
             dump_phi_rad: 2.5,
             curl_rise_m: 0.15,
+            curl_in_m: 0.1,
             carry_z_m: 0.15,
             dump_theta_rad: 0.5,
             dump_r_m: 2.0,
-            phase_s: [1.5, 3.5, 1.5, 1.8, 1.7, 2.0, 2.5],
+            phase_s: [1.5, 3.5, 1.5, 2.0, 1.7, 2.0, 2.5],
             kp_per_s: 5.0,
             hold_tolerance: [0.003, 0.002, 0.002, 0.002],
-            flow_budget_fraction: 1.0,
+            flow_budget_fraction: 1.2,
             relief_voltage_v: 8.0,
             cycles: 4,
             a4_m: 0.47,
@@ -401,11 +407,15 @@ impl DigScript {
         let start = p.start_pose().to_array();
         let entry = [th, r_in, self.cut_z(r_in), p.dig_phi_rad];
         let drag_end = [th, p.r_near_m, self.cut_z(p.r_near_m), p.dig_phi_rad];
-        // the curl turns the bucket about the wrist (mostly the bucket cylinder) and scoops up
+        // the curl turns the bucket while the tip scoops up and a little in (turning about
+        // the wrist would drive the tip 0.4 m into the trench's near wall)
         let curl = |s: f64| {
-            let mut a = self.about_wrist(&drag_end, p.dig_phi_rad + s * (p.curl_phi_rad - p.dig_phi_rad));
-            a[2] += s * p.curl_rise_m;
-            a
+            [
+                th,
+                drag_end[1] - s * p.curl_in_m,
+                drag_end[2] + s * p.curl_rise_m,
+                p.dig_phi_rad + s * (p.curl_phi_rad - p.dig_phi_rad),
+            ]
         };
         let curled = curl(1.0);
         let carry = p.carry_pose().to_array();

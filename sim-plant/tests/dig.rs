@@ -243,8 +243,8 @@ fn dig_parameters_are_validated() {
     assert!(p.validate(&m).unwrap_err().to_string().contains("phase_s.drag"));
 }
 
-/// The controller tracks the script in free air on both levels: within a few centimetres in
-/// the digging phases and on average over the cycle.
+/// The controller tracks the script in free air on both levels: a few centimetres on average,
+/// never more than 15 cm.
 #[test]
 fn the_script_is_tracked_in_free_air() {
     let m = machine();
@@ -276,12 +276,11 @@ fn the_script_is_tracked_in_free_air() {
         eprintln!("{level}: per-phase max tracking error {phase_max:?} m");
         let mean = err_sum / n;
         eprintln!("{level}: tip tracking error mean {mean} m, max {err_max} m");
-        assert!(mean < 0.1, "{level}: mean tracking error {mean} m");
-        // the digging phases are tracked closely; lift, swing, dump and return ask for more
-        // flow than the pump gives and lag (they cost time; the dump turns the bucket by
-        // 1.7 rad, and a lag of the bucket angle moves the tip by a4 = 0.47 m per rad)
-        for ph in [DigPhase::Penetrate, DigPhase::Drag, DigPhase::Curl] {
-            assert!(phase_max[ph.index()] < 0.1, "{level}: {} error {} m", ph.name(), phase_max[ph.index()]);
+        assert!(mean < 0.05, "{level}: mean tracking error {mean} m");
+        // the lag peaks where the script asks for the most flow (drag at full reach, swing,
+        // dump: turning the bucket moves the tip by a4 = 0.47 m per rad of lag)
+        for ph in DigPhase::ALL {
+            assert!(phase_max[ph.index()] < 0.15, "{level}: {} error {} m", ph.name(), phase_max[ph.index()]);
         }
     }
 }
