@@ -343,3 +343,34 @@ fn electronic_ls_requests_the_windowed_max_plus_margin_and_p_s_follows() {
         assert!(s.iter().any(|x| x.p_sd_mwmf > ls.floor_pa + 1e6), "{name}");
     }
 }
+
+#[test]
+fn the_inverse_dead_band_opens_the_spool_at_once() {
+    // Fig. 4.12/4.34: as soon as v*_dc ≠ 0 the commanded spool jumps past the overlap (inverse
+    // dead band), so the measured spool leaves the dead band after the PVES's delay and
+    // transient (SPEC §3.1: ≈ 50 ms with P_s > 2.76 MPa) and the cylinder moves.
+    let m = Machine::jd47();
+    let db = m.valves[1].dead_band_m;
+    let o = run("direction-change", Fidelity::Hifi, Controller::PiLead, RegulatorChoice::Els);
+    let s = &o.samples;
+    let k0 = s.iter().position(|x| x.v_star[1] != 0.0).expect("the boom is commanded");
+    assert!(s[k0].spool_cmd[1].abs() > db, "commanded spool {} inside the dead band {db}", s[k0].spool_cmd[1]);
+    // the commanded spool is never inside the overlap: centred (no flow — also when the
+    // anti-windup limits hold Q_in at 0 while the cylinder runs ahead of v*_dc) or past it
+    for x in s {
+        let u = x.spool_cmd[1].abs();
+        assert!(u < 1e-9 || u > db, "t {}: commanded spool {u} inside the dead band {db}", x.t);
+    }
+    let k1 = (k0..s.len()).find(|&k| s[k].spool[1].abs() > db).expect("the spool opens");
+    let t_open = s[k1].t - s[k0].t;
+    let y0 = s[k0].y[1];
+    let k2 = (k0..s.len()).find(|&k| (s[k].y[1] - y0).abs() > 0.5e-3).expect("the boom moves");
+    let t_move = s[k2].t - s[k0].t;
+    eprintln!(
+        "spool out of the dead band after {:.0} ms, boom moved 0.5 mm after {:.0} ms",
+        t_open * 1e3,
+        t_move * 1e3
+    );
+    assert!(t_open > 0.0125 && t_open < 0.08, "spool left the dead band after {t_open} s");
+    assert!(t_move < 0.25, "boom moved after {t_move} s");
+}
