@@ -10,6 +10,9 @@
 //! - `hifi_substeps_5/boom-sine`: the hifi plant at 5 sub-steps/ms.
 //! - `reduced/dig-soil`, `hifi/dig-soil`: boom down into the soil crate's model (environment
 //!   called every tick / every sub-step), from a pose 15 cm above the ground.
+//! - `reduced/dig-cycle`, `hifi/dig-cycle`: one whole scripted dig cycle (`dig::run_dig`
+//!   without log or plot: script, IK, cylinder loop, plant and soil), 14.7 s of simulated
+//!   time per iteration — divide by 14.7 for the cost of a simulated second.
 //!
 //! Real-time factor = 1 s / (time per iteration).
 
@@ -18,6 +21,7 @@ use std::hint::black_box;
 use criterion::{BenchmarkGroup, Criterion, criterion_group, criterion_main, measurement::WallTime};
 use henre_machine::{ControlPoint, Machine, TaskPose};
 use henre_shared_types::PlantInputs;
+use henre_sim_plant::dig::{self, DigParams, DigRunOptions};
 use henre_sim_plant::{Environment, Fidelity, NoEnvironment, Plant, PlantConfig, scenario};
 
 fn bench_plant(
@@ -89,6 +93,29 @@ fn bench(c: &mut Criterion) {
         let mut cfg = PlantConfig::with_fidelity(fid);
         cfg.initial.actuators = Some(start);
         bench_plant(&mut g, &format!("{}/dig-soil", fid.name()), &machine, &cfg, &dig, &in_soil);
+    }
+    g.finish();
+
+    let mut g = c.benchmark_group("dig_cycle");
+    g.sample_size(10);
+    let params = DigParams::default();
+    let start = dig::start_actuators(&machine, &params).expect("default script");
+    let options =
+        DigRunOptions { duration_s: params.cycle_s(), log: None, plot: None, trench_plot: None, title: String::new() };
+    for fid in [Fidelity::Reduced, Fidelity::Hifi] {
+        let mut cfg = PlantConfig::with_fidelity(fid);
+        cfg.initial.actuators = Some(start);
+        let mut plant = Plant::new(&cfg, &machine, 7).expect("valid config");
+        let state = plant.state();
+        let mut soil = soil.clone();
+        g.bench_function(format!("{}/dig-cycle", fid.name()), |b| {
+            b.iter(|| {
+                plant.set_state(&state);
+                soil.reset();
+                let s = dig::run_dig(&mut plant, &mut soil, &params, &options).expect("dig run");
+                black_box(s.removed_m3)
+            })
+        });
     }
     g.finish();
 }
