@@ -116,6 +116,9 @@ pub struct Metrics {
     pub max_ps_pa: f64,
     pub min_gamma: f64,
     pub min_ps_whole_run_pa: f64,
+    /// Lowest P_s after settle averaged over [`PS_SMOOTHING_TICKS`] ticks (Pa): the supply
+    /// pressure without the transducer's noise (hifi: σ = 15 kPa), for the floor comparisons.
+    pub min_ps_smoothed_pa: f64,
     /// Fraction of the ticks after settle with γ < 1.
     pub gamma_active_fraction: f64,
     /// Largest angle between the achieved and the commanded (J · v*_dc) r–z velocity while
@@ -150,6 +153,9 @@ pub struct Metrics {
 /// The commanded direction must have been steady this long for a direction sample (s).
 pub const DIRECTION_STEADY_S: f64 = 0.2;
 
+/// Length of the moving mean behind [`Metrics::min_ps_smoothed_pa`] (ticks).
+pub const PS_SMOOTHING_TICKS: usize = 10;
+
 /// Time into a rest period before the at-rest metrics count (s).
 pub const REST_SETTLE_S: f64 = 1.0;
 
@@ -169,6 +175,7 @@ pub fn compute(samples: &[Sample], settle_s: f64, dead_band_m: [f64; 4], dt: f64
         max_ps_pa: f64::NEG_INFINITY,
         min_gamma: f64::INFINITY,
         min_ps_whole_run_pa: f64::INFINITY,
+        min_ps_smoothed_pa: f64::INFINITY,
         max_direction_error_rad: f64::NAN,
         max_direction_error_vs_reference_rad: f64::NAN,
         max_direction_error_unlimited_rad: f64::NAN,
@@ -313,6 +320,12 @@ pub fn compute(samples: &[Sample], settle_s: f64, dead_band_m: [f64; 4], dt: f64
         if n_y[i] > 0 {
             m.rms_dy_m[i] = (s_y[i] / n_y[i] as f64).sqrt();
         }
+    }
+    for w in ps_series.windows(PS_SMOOTHING_TICKS) {
+        m.min_ps_smoothed_pa = m.min_ps_smoothed_pa.min(w.iter().sum::<f64>() / PS_SMOOTHING_TICKS as f64);
+    }
+    if !m.min_ps_smoothed_pa.is_finite() {
+        m.min_ps_smoothed_pa = f64::NAN;
     }
     if n_after > 0 {
         m.gamma_active_fraction = n_gamma as f64 / n_after as f64;

@@ -162,8 +162,10 @@ fn boom_sine_under_each_regulator() {
     // hydro-mechanical LS: P_s follows the load to the LS minimum (≈ 1.2 MPa while lowering)
     assert!(hm.metrics.min_ps_pa < 2.0e6, "hydromech P_s {}", hm.metrics.min_ps_pa);
     assert!(hm.samples.iter().all(|s| s.p_sd_mwmf == 0.0), "no pressure request under hydro-mechanical LS");
-    // electronic LS + MWMF: never below the floor (request ≥ 3.5 MPa; measured min 3.56 MPa)
+    // electronic LS + MWMF: never below the floor (request ≥ 3.5 MPa; measured min 3.56 MPa,
+    // 3.60 MPa over 10 ms means)
     assert!(els.metrics.min_ps_pa > 3.4e6, "ELS P_s {}", els.metrics.min_ps_pa);
+    assert!(els.metrics.min_ps_smoothed_pa >= 3.5e6, "ELS P_s {}", els.metrics.min_ps_smoothed_pa);
     assert!(els.samples.iter().filter(|s| s.t >= 1.0).all(|s| s.p_sd_mwmf >= 3.5e6));
     // constant pressure: 8 MPa (measured 7.97–8.44 MPa)
     assert!(cst.metrics.min_ps_pa > 7.5e6 && cst.metrics.max_ps_pa < 9.0e6, "{:?}", cst.metrics);
@@ -191,8 +193,8 @@ fn flow_limiter_at_idle_pump_flow() {
     // without the limiter the bypass vanishes and P_s collapses (measured 2.23 MPa) ...
     assert!(without.min_ps_pa < 2.8e6, "no limiter: P_s {}", without.min_ps_pa);
     assert_eq!(without.min_gamma, 1.0);
-    // ... with it γ < 1 for about half of the run (γ ≥ 0.40) and P_s stays at the floor
-    // (measured 3.48 MPa against the 3.5 MPa request)
+    // ... with it γ < 1 for about half of the run (γ ≥ 0.40) and P_s stays at the floor:
+    // ≥ 3.5 MPa over 10 ms means (measured 3.516 MPa; single noisy samples, σ = 15 kPa, 3.479)
     assert!(
         with.min_gamma < 0.6 && with.gamma_active_fraction > 0.3,
         "γ {} / {}",
@@ -200,6 +202,8 @@ fn flow_limiter_at_idle_pump_flow() {
         with.gamma_active_fraction
     );
     assert!(with.min_ps_pa > 3.4e6, "limiter: P_s {}", with.min_ps_pa);
+    assert!(with.min_ps_smoothed_pa >= 3.5e6, "limiter: P_s {} (10 ms means)", with.min_ps_smoothed_pa);
+    assert!(without.min_ps_smoothed_pa < 2.8e6, "no limiter: P_s {} (10 ms means)", without.min_ps_smoothed_pa);
     // direction while γ < 1 (0.2 s mean velocities, see `Metrics::max_direction_error_rad`).
     // The reduced plant follows the commanded direction (measured max 0.05°). On the hifi plant
     // the boom's velocity ripple while lowering turns the achieved r–z velocity (measured max
