@@ -95,6 +95,38 @@ fn closed_loop_scenarios_are_listed() {
 }
 
 #[test]
+fn a_supervisor_config_file_applies_and_a_bad_one_is_named() {
+    let d = temp_dir("supcfg");
+    std::fs::create_dir_all(&d).unwrap();
+    let good = d.join("sup.toml");
+    // a larger input dead-zone: the error at rest may grow to Δ_v/K_p = 2 mm, spools stay quiet
+    std::fs::write(&good, "[dead_zone]\ndelta_v_m_s = 0.01\n").unwrap();
+    let j = run_json(&[
+        "--scenario",
+        "direction-change",
+        "--plant",
+        "reduced",
+        "--supervisor-config",
+        good.to_str().unwrap(),
+        "--no-plot",
+        "--out",
+        d.join("run").to_str().unwrap(),
+    ]);
+    let e = j["rest_max_abs_error"][1].as_f64().unwrap();
+    assert!(e > 0.3e-3 && e <= 2.1e-3, "rest error {e} with Δ_v = 10 mm/s");
+    let bad = d.join("bad.toml");
+    std::fs::write(&bad, "k_pp = 5.0\n").unwrap();
+    let out = henre()
+        .args(["sim", "run", "--scenario", "arc", "--supervisor-config", bad.to_str().unwrap()])
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("k_pp") && err.contains("bad.toml"), "{err}");
+    let _ = std::fs::remove_dir_all(&d);
+}
+
+#[test]
 fn bad_options_are_clear_errors() {
     for (args, needle) in [
         (vec!["--scenario", "arc", "--controller", "pid"], "--controller"),

@@ -1,3 +1,11 @@
+//! Developer tool: run one closed-loop scenario and print every metric on one line (used to
+//! measure the figures in docs/hydraulic-control.md and the test comments).
+//!
+//! `cargo run -p henre-closed-loop --example explore -- SCENARIO reduced|hifi pi-lead|p-only
+//! els|hydromech|constant OUT_DIR|- [nominal] [nolim] [qmin=L/MIN] [kflow=K] [kp=K] [eff=SPEC]`
+//! (`DIRDBG=1` / `DIR2=1` print the direction samples). Panics on bad arguments: not a user
+//! command — `henre sim run` is.
+
 use henre_closed_loop::scenario::{Controller, RegulatorChoice, ScenarioRequest, run_scenario};
 use henre_machine::Machine;
 use henre_sim_plant::Fidelity;
