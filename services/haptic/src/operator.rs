@@ -383,6 +383,7 @@ pub struct SimulatedOperator {
     transitions: [(f64, DigPhase); MAX_TRANSITIONS],
     n_transitions: usize,
     model_offset: [f64; 4],
+    dig_since_s: f64,
 }
 
 /// Phase transitions kept for the summary (the first ones; later ones are counted only).
@@ -443,6 +444,7 @@ impl SimulatedOperator {
             transitions: [(0.0, DigPhase::Idle); MAX_TRANSITIONS],
             n_transitions: 0,
             model_offset: [0.0; 4],
+            dig_since_s: 0.0,
         })
     }
 
@@ -578,7 +580,9 @@ impl SimulatedOperator {
         self.stats.max_felt_force_n = self.stats.max_felt_force_n.max(felt_mag);
         let digging = matches!(self.phase, DigPhase::Penetrate | DigPhase::Drag);
         // ---- force reactions
-        if digging {
+        // react only to force felt in this pass (what is perceived now was displayed a reaction
+        // time ago: before that it is the approach's)
+        if digging && self.t - self.dig_since_s >= self.d.reaction_s {
             // hard-contact cue: steep rise while the bucket stops although the person pushes
             let rise = felt_mag - self.perceived_at(dt, 0.2);
             let stopped = self.seen_speed < 0.3 * self.intended_speed.max(0.02);
@@ -630,6 +634,9 @@ impl SimulatedOperator {
                     self.mapping.rehome(&self.p, &self.seen_pose);
                     self.goal = self.p;
                     self.model_offset = [0.0; 4];
+                    // the carrot starts at the bucket the person sees
+                    self.carrot = self.seen_tip;
+                    self.carrot_init = true;
                     self.enter(DigPhase::Approach);
                 }
             }
@@ -642,6 +649,7 @@ impl SimulatedOperator {
                     let depth = (k.ground_z_m - self.bottom_z) + self.d.cut_m;
                     self.z_cut = k.ground_z_m - depth.min(k.max_depth_m);
                     self.speed_factor = 1.0;
+                    self.dig_since_s = self.t;
                     self.enter(DigPhase::Penetrate);
                 }
             }
@@ -726,6 +734,11 @@ impl SimulatedOperator {
     /// Advance the carrot towards the phase goal (rate limited), not more than `max_lead`
     /// ahead of the seen tip.
     fn move_carrot(&mut self, dt: f64) {
+        if self.phase == DigPhase::Idle {
+            // nothing to aim at before the clutch closes (the display may not show the bucket yet)
+            self.carrot_v = [0.0; 4];
+            return;
+        }
         if !self.carrot_init {
             self.carrot = self.seen_tip;
             self.carrot_init = true;
