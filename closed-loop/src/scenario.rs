@@ -6,7 +6,7 @@
 //! | `elbow`, `arc` | SPEC §4 paths through the planner | task/cylinder tracking envelopes, P-only vs PI-lead | Fig. 4.35–4.37 |
 //! | `elbow-slow` | the Elbow with its second leg in 7 s | the envelopes where the flow suffices (see below) | Fig. 4.36 |
 //! | `boom-sine-cl` | boom sine 5 cm, 0.25 Hz in cylinder space | P_s under each regulator; sustained oscillation under hydro-mechanical LS | Fig. 4.11, 4.21 |
-//! | `flow-low`, `flow-low-no-limiter` | fast diagonal wrist cycles at idle pump flow (15 L/min) | P_s collapse without the limiter; γ keeps P_s and the direction | Fig. 4.15–4.19 |
+//! | `flow-low`, `flow-low-no-limiter` | fast diagonal wrist cycles in resolved rate mode at idle pump flow (15 L/min) | P_s collapse without the limiter; γ keeps P_s and the direction | Fig. 4.15–4.19 |
 //! | `flow-high`, `flow-high-no-limiter` | the same at rated pump flow (35 L/min) | the limiter is rarely active | Fig. 4.20 |
 //! | `direction-change`, `direction-change-no-dead-zone` | boom retract → extend → rest | limit cycle without the input dead-zone | Fig. 4.34 |
 //! | `boom-ramp` | boom triangle at 3 cm/s, K_flow = 0.8 unless given | zero ramp error with PI-lead, Δ/((1+Δ)K_p) with P-only | Fig. 4.33, Eq. 4.52 |
@@ -16,6 +16,10 @@
 //! 35 − 10 = 25 L/min the flow limiter allows at rated pump flow with Q_min = 10 L/min: γ falls to
 //! ≈ 0.36 and the tracking error grows to several cm whatever the controller. `elbow-slow`
 //! (7 s) stays within the limit.
+//!
+//! The flow-limiter cycles are sent in rate mode, as a joystick or a rate-mode handle would send
+//! them: in position mode a path the limited machine cannot follow runs away from it,
+//! K_p (y_d − y) grows without bound and γ falls towards 0.
 //!
 //! Relief map: the supervisor inverts [`ReliefMap::calibrated_default`] (the map `henre
 //! calibrate relief` measured on the default hifi plant, embedded in the supervisor crate) unless
@@ -106,7 +110,7 @@ pub const SCENARIOS: &[ScenarioSpec] = &[
     ScenarioSpec { name: "boom-sine-cl", description: "boom sine 5 cm at 0.25 Hz under feedback (Fig. 4.11, 4.21)" },
     ScenarioSpec {
         name: "flow-low",
-        description: "fast diagonal wrist cycles at idle pump flow, flow limiter on (Fig. 4.16, 4.19)",
+        description: "fast diagonal wrist cycles (rate mode) at idle pump flow, flow limiter on (Fig. 4.16, 4.19)",
     },
     ScenarioSpec {
         name: "flow-low-no-limiter",
