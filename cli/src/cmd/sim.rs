@@ -105,6 +105,9 @@ pub struct RunArgs {
     /// Print one JSON object (the contract in the module docs).
     #[arg(long)]
     pub json: bool,
+    /// Options of the closed-loop scenarios (`sim_closed.rs`).
+    #[command(flatten)]
+    pub closed: super::sim_closed::ClosedArgs,
 }
 
 #[derive(clap::Args)]
@@ -184,9 +187,9 @@ fn build_config(
 /// Closed-loop scenarios (elbow, arc, dig, …) are added by the closed-loop crate through
 /// this dispatch point: return `Some(result)` for a name it knows. Until then nothing is
 /// known and the caller replies "unknown scenario, known: …".
-fn closed_loop_dispatch(_name: &str, _args: &RunArgs) -> Option<anyhow::Result<()>> {
+fn closed_loop_dispatch(name: &str, args: &RunArgs) -> Option<anyhow::Result<()>> {
     // ---- DISPATCH POINT: closed-loop scenarios (henre-closed-loop) go here ----
-    None
+    super::sim_closed::dispatch(name, args, &args.closed)
 }
 
 fn run_sim(args: RunArgs) -> anyhow::Result<()> {
@@ -232,7 +235,11 @@ fn open_loop(args: &RunArgs) -> anyhow::Result<Option<serde_json::Value>> {
                 if let Some(result) = closed_loop_dispatch(name, args) {
                     return result.map(|()| None);
                 }
-                bail!("unknown scenario `{name}`, known: {}", scenario::names().join(", "));
+                bail!(
+                    "unknown scenario `{name}`, known: {} (closed loop: {})",
+                    scenario::names().join(", "),
+                    super::sim_closed::names().join(", ")
+                );
             }
         },
         (None, Some(path)) => {
@@ -316,13 +323,14 @@ fn list_scenarios(args: ListArgs) -> anyhow::Result<()> {
                 serde_json::json!({"name": d.name, "description": d.description, "duration_s": d.default_duration_s})
             }))
             .collect();
-        println!("{}", serde_json::json!({ "scenarios": v }));
+        println!("{}", serde_json::json!({ "scenarios": v, "closed_loop": super::sim_closed::list_json() }));
     } else {
         for (s, d) in SCENARIOS.iter().zip(&durations) {
             println!("{:<16} {:>6.1} s  {}", s.name, d, s.description);
         }
         let d = dig::DIG_SCENARIO;
         println!("{:<16} {:>6.1} s  {}", d.name, d.default_duration_s, d.description);
+        super::sim_closed::print_list();
     }
     Ok(())
 }
