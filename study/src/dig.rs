@@ -303,6 +303,8 @@ pub fn plot_trial(path: &std::path::Path, title: &str, s: &TrialSeries) -> Resul
 pub struct ControllerSummary {
     pub controller: String,
     pub trials: usize,
+    /// Trials in which the bucket touched an object; the two object means are over these.
+    pub trials_with_object_contact: usize,
     pub object_largest_peak_n: f64,
     pub object_all_peaks_mean_n: f64,
     pub digging_peak_mean_n: f64,
@@ -328,11 +330,15 @@ pub fn run_study(
         }
         let n = ms.len().max(1) as f64;
         let mean = |f: &dyn Fn(&TrialMetrics) -> f64| ms.iter().map(f).sum::<f64>() / n;
+        let hit: Vec<&TrialMetrics> = ms.iter().filter(|m| m.object_hits > 0).collect();
+        let nh = hit.len().max(1) as f64;
+        let mean_hit = |f: &dyn Fn(&TrialMetrics) -> f64| hit.iter().map(|m| f(m)).sum::<f64>() / nh;
         out.push(ControllerSummary {
             controller: controller_name(c).into(),
             trials: ms.len(),
-            object_largest_peak_n: mean(&|m| m.object_largest_peak_n),
-            object_all_peaks_mean_n: mean(&|m| m.object_all_peaks_mean_n),
+            trials_with_object_contact: hit.len(),
+            object_largest_peak_n: mean_hit(&|m| m.object_largest_peak_n),
+            object_all_peaks_mean_n: mean_hit(&|m| m.object_all_peaks_mean_n),
             digging_peak_mean_n: mean(&|m| m.digging_peak_mean_n),
             digging_force_mean_n: mean(&|m| m.digging_force_mean_n),
             productivity_m3_per_min: mean(&|m| m.productivity_m3_per_min),

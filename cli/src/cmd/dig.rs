@@ -140,15 +140,19 @@ pub fn run(a: DigArgs) -> anyhow::Result<()> {
             println!("{}", serde_json::json!({ "mode": "in-process", "seeds": seeds, "summary": summary, "trials": trials }));
             return Ok(());
         }
-        println!("study ({} plant, in process, seeds {:?}): means per controller", a.plant, seeds);
         println!(
-            "{:<6} {:>14} {:>14} {:>12} {:>12} {:>12} {:>10} {:>9}",
-            "ctrl", "obj largest N", "obj peaks N", "dig peak N", "dig mean N", "m³/min", "haptic N", "detected"
+            "study ({} plant, in process, seeds {:?}): means per controller (object peaks over the trials that hit it)",
+            a.plant, seeds
+        );
+        println!(
+            "{:<6} {:>6} {:>14} {:>14} {:>12} {:>12} {:>12} {:>10} {:>9}",
+            "ctrl", "hit", "obj largest N", "obj peaks N", "dig peak N", "dig mean N", "m³/min", "haptic N", "detected"
         );
         for s in &summary {
             println!(
-                "{:<6} {:>14.0} {:>14.0} {:>12.0} {:>12.0} {:>12.3} {:>10.2} {:>9.2}",
+                "{:<6} {:>6} {:>14.0} {:>14.0} {:>12.0} {:>12.0} {:>12.3} {:>10.2} {:>9.2}",
                 s.controller,
+                format!("{}/{}", s.trials_with_object_contact, s.trials),
                 s.object_largest_peak_n,
                 s.object_all_peaks_mean_n,
                 s.digging_peak_mean_n,
