@@ -32,6 +32,9 @@ fn main() {
         if let Some(v) = a.strip_prefix("kflow=") {
             req.k_flow = Some(v.parse().unwrap());
         }
+        if let Some(v) = a.strip_prefix("kq=") {
+            sup.compensator.k_q = v.parse().unwrap();
+        }
         if let Some(v) = a.strip_prefix("kp=") {
             sup.k_p = v.parse().unwrap();
         }
