@@ -35,7 +35,13 @@ fn bench(c: &mut Criterion) {
     let samples: Vec<DeviceSample> = (0..1024)
         .map(|k| {
             let a = k as f64 * 1e-3;
-            DeviceSample { pose: [0.01 * a.sin(), 0.02 * a.cos(), -0.01, 0.1], velocity: [f64::NAN; 4], buttons: buttons::ENGAGE, valid: true, task_space: false }
+            DeviceSample {
+                pose: [0.01 * a.sin(), 0.02 * a.cos(), -0.01, 0.1],
+                velocity: [f64::NAN; 4],
+                buttons: buttons::ENGAGE,
+                valid: true,
+                task_space: false,
+            }
         })
         .collect();
     let mut hc = HapticConfig { force_feedforward: true, ..Default::default() };
@@ -73,7 +79,15 @@ fn bench(c: &mut Criterion) {
         })
     });
     let pkts: Vec<[u8; 100]> = (0..1024u32)
-        .map(|i| encode_pose(&PosePacket { sequence: i + 1, timestamp_us: i as u64 * 1000, pose: [0.01, 0.02, 0.03, 0.4], velocity: [f64::NAN; 4], buttons: 1 }))
+        .map(|i| {
+            encode_pose(&PosePacket {
+                sequence: i + 1,
+                timestamp_us: i as u64 * 1000,
+                pose: [0.01, 0.02, 0.03, 0.4],
+                velocity: [f64::NAN; 4],
+                buttons: 1,
+            })
+        })
         .collect();
     g.bench_function("udp_decode", |b| {
         b.iter(|| {
@@ -89,7 +103,13 @@ fn bench(c: &mut Criterion) {
         b.iter(|| {
             seq = seq.wrapping_add(1);
             tb += 1e-3;
-            let p = encode_pose(&PosePacket { sequence: seq, timestamp_us: (tb * 1e6) as u64, pose: [0.01; 4], velocity: [f64::NAN; 4], buttons: 1 });
+            let p = encode_pose(&PosePacket {
+                sequence: seq,
+                timestamp_us: (tb * 1e6) as u64,
+                pose: [0.01; 4],
+                velocity: [f64::NAN; 4],
+                buttons: 1,
+            });
             black_box(br.accept(peer, &p, tb).is_some())
         })
     });

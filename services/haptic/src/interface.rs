@@ -272,7 +272,8 @@ impl HapticInterface {
                     v = rate_v;
                 }
                 ModeName::Position if self.cfg.swing_rate => {
-                    let v0 = self.cfg.swing_rate_gain_rad_s_per_m * (rate_v[0] / self.cfg.mapping.rate_gain[0].max(1e-12));
+                    let v0 =
+                        self.cfg.swing_rate_gain_rad_s_per_m * (rate_v[0] / self.cfg.mapping.rate_gain[0].max(1e-12));
                     let v0 = if self.cfg.mapping.rate_gain[0] > 0.0 { v0 } else { 0.0 };
                     self.rate_pose[0] += v0 * dt;
                     x[0] = self.rate_pose[0];

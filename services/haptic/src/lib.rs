@@ -18,6 +18,9 @@
 //! [`HapticCommand`]: henre_shared_types::HapticCommand
 //! [`HapticFeedback`]: henre_shared_types::HapticFeedback
 
+// Index loops over the four task axes read like the equations.
+#![allow(clippy::needless_range_loop)]
+
 pub mod config;
 pub mod device;
 pub mod interface;

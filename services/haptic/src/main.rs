@@ -18,10 +18,10 @@
 
 use anyhow::Context;
 use henre_haptic::service::{Backend, ServiceOptions};
-use henre_haptic::{HapticConfig, HapticDevice, HapticInterface};
-use henre_runtime::Runtime;
 use henre_haptic::service::{DEFAULT_BUCKET_CAPACITY_M3, seen_from_truth};
+use henre_haptic::{HapticConfig, HapticDevice, HapticInterface};
 use henre_machine::Machine;
+use henre_runtime::Runtime;
 use henre_shared_types::{HapticCommand, HapticFeedback, PlantTruth, SensorFrame, ServiceId, ServiceState, topic};
 
 /// Exit code for "cannot start: configuration" (sysexits EX_CONFIG).
@@ -125,7 +125,8 @@ fn main() -> anyhow::Result<()> {
             "first_detection_s": iface.first_detection_s(),
             "passivity_min_energy_j": iface.observer().min_energy_j(),
         });
-        std::fs::write(path, serde_json::to_string_pretty(&summary)? + "\n").with_context(|| format!("writing {path}"))?;
+        std::fs::write(path, serde_json::to_string_pretty(&summary)? + "\n")
+            .with_context(|| format!("writing {path}"))?;
     }
     Ok(())
 }

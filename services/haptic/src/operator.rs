@@ -486,7 +486,9 @@ impl SimulatedOperator {
 
     /// The perceived handle force: the displayed force `reaction_s` ago.
     fn perceived(&self, dt: f64) -> [f64; 3] {
-        let lag = ((self.d.reaction_s / dt.max(1e-4)).round() as usize).min(DELAY_LEN - 1).min(self.felt_count.saturating_sub(1));
+        let lag = ((self.d.reaction_s / dt.max(1e-4)).round() as usize)
+            .min(DELAY_LEN - 1)
+            .min(self.felt_count.saturating_sub(1));
         let i = (self.felt_head + DELAY_LEN - lag) % DELAY_LEN;
         [self.felt[3 * i], self.felt[3 * i + 1], self.felt[3 * i + 2]]
     }
@@ -559,16 +561,20 @@ impl SimulatedOperator {
             DigPhase::Lift => ([k.trench_swing_rad, tip[1], k.ground_z_m + k.carry_height_m, k.phi_carry_rad], mv),
             DigPhase::SwingOut => ([k.pile_swing_rad, tip[1], k.ground_z_m + k.carry_height_m, k.phi_carry_rad], mv),
             DigPhase::Dump => ([k.pile_swing_rad, tip[1], k.ground_z_m + k.carry_height_m, k.phi_dump_rad], mv),
-            DigPhase::SwingBack => (
-                [k.trench_swing_rad, k.start_r_m, k.ground_z_m + k.carry_height_m, k.phi_dig_rad],
-                mv,
-            ),
-            DigPhase::Retreat => ([tip[0], tip[1], k.ground_z_m + k.carry_height_m, tip[3]], [0.0, 0.0, d.v_move * 0.5, 0.0]),
+            DigPhase::SwingBack => {
+                ([k.trench_swing_rad, k.start_r_m, k.ground_z_m + k.carry_height_m, k.phi_dig_rad], mv)
+            }
+            DigPhase::Retreat => {
+                ([tip[0], tip[1], k.ground_z_m + k.carry_height_m, tip[3]], [0.0, 0.0, d.v_move * 0.5, 0.0])
+            }
         }
     }
 
     fn near(a: &[f64; 4], b: &[f64; 4], lin: f64, ang: f64) -> bool {
-        (a[0] - b[0]).abs() <= ang && (a[1] - b[1]).abs() <= lin && (a[2] - b[2]).abs() <= lin && (a[3] - b[3]).abs() <= ang
+        (a[0] - b[0]).abs() <= ang
+            && (a[1] - b[1]).abs() <= lin
+            && (a[2] - b[2]).abs() <= lin
+            && (a[3] - b[3]).abs() <= ang
     }
 
     /// Phase transitions and force reactions.
@@ -818,7 +824,8 @@ impl SimulatedOperator {
             let (x1, x2) = (self.normal(), self.normal());
             self.tremor[i] = ou(self.tremor[i], a_t, self.d.tremor_n, x1);
             self.wander[i] = ou(self.wander[i], a_w, self.d.wander_m, x2);
-            let f = k * (self.goal[i] + self.wander[i] - self.p[i]) + b * (self.goal_v[i] - self.v[i])
+            let f = k * (self.goal[i] + self.wander[i] - self.p[i])
+                + b * (self.goal_v[i] - self.v[i])
                 + self.force_n[i]
                 + self.tremor[i];
             // semi-implicit Euler, the damping implicit

@@ -183,7 +183,13 @@ pub struct PassivityObserver {
 
 impl PassivityObserver {
     pub fn new(cfg: &PassivityConfig) -> Self {
-        Self { cfg: *cfg, v_s: cfg.initial_energy_j, min_v_s: cfg.initial_energy_j, dissipated_j: 0.0, last: PassivityOutput::default() }
+        Self {
+            cfg: *cfg,
+            v_s: cfg.initial_energy_j,
+            min_v_s: cfg.initial_energy_j,
+            dissipated_j: 0.0,
+            last: PassivityOutput::default(),
+        }
     }
 
     pub fn config(&self) -> &PassivityConfig {
@@ -231,7 +237,8 @@ impl PassivityObserver {
             return self.last;
         }
         let w = self.v_s + (ph + pe) * dt_s;
-        let mut out = PassivityOutput { observed_j: w, human_power_w: ph, env_power_w: pe, ..PassivityOutput::default() };
+        let mut out =
+            PassivityOutput { observed_j: w, human_power_w: ph, env_power_w: pe, ..PassivityOutput::default() };
         let mut v = w;
         if self.cfg.enabled && w < 0.0 {
             let deficit = -w;
@@ -314,16 +321,29 @@ mod tests {
     #[test]
     fn cylinder_port_never_credits_more_friction_than_is_there() {
         // friction estimate with the wrong sign or larger than the hydraulic force is not credited
-        let e = EnvironmentPort::cylinder([0.0, 0.1, -0.1, 0.0], [0.0, 500.0, 800.0, 0.0], [0.0; 4], [0.0, 2000.0, 300.0, 0.0], 1.0);
+        let e = EnvironmentPort::cylinder(
+            [0.0, 0.1, -0.1, 0.0],
+            [0.0, 500.0, 800.0, 0.0],
+            [0.0; 4],
+            [0.0, 2000.0, 300.0, 0.0],
+            1.0,
+        );
         assert_eq!(e.force[1], 0.0); // credited at most |F_hydr| = 500
         assert_eq!(e.force[2], 800.0); // +300 while retracting: not a dissipation, not credited
-        let half = EnvironmentPort::cylinder([0.0, 0.1, 0.0, 0.0], [0.0, 5000.0, 0.0, 0.0], [0.0, 1000.0, 0.0, 0.0], [0.0, 400.0, 0.0, 0.0], 0.5);
+        let half = EnvironmentPort::cylinder(
+            [0.0, 0.1, 0.0, 0.0],
+            [0.0, 5000.0, 0.0, 0.0],
+            [0.0, 1000.0, 0.0, 0.0],
+            [0.0, 400.0, 0.0, 0.0],
+            0.5,
+        );
         assert_eq!(half.force[1], 5000.0 - 1000.0 - 200.0);
     }
 
     #[test]
     fn non_finite_input_leaves_the_state() {
-        let mut o = PassivityObserver::new(&PassivityConfig { enabled: true, initial_energy_j: 1.0, ..Default::default() });
+        let mut o =
+            PassivityObserver::new(&PassivityConfig { enabled: true, initial_energy_j: 1.0, ..Default::default() });
         let h = HumanPort { velocity: [f64::NAN; 4], force: [0.0; 4] };
         let out = o.step(&h, &EnvironmentPort::default(), 1e-3);
         assert_eq!((out.beta1, out.beta2, o.energy_j()), (0.0, 0.0, 1.0));

@@ -140,7 +140,8 @@ impl ScriptedPath {
 
     /// SPEC §4 Elbow after `lead_in_s` at its start.
     pub fn elbow(lead_in_s: f64) -> Self {
-        let (a, b, c) = ([0.0, 2.10, 0.60, PATH_PHI_RAD], [0.0, 2.10, 0.20, PATH_PHI_RAD], [0.0, 1.40, 0.20, PATH_PHI_RAD]);
+        let (a, b, c) =
+            ([0.0, 2.10, 0.60, PATH_PHI_RAD], [0.0, 2.10, 0.20, PATH_PHI_RAD], [0.0, 1.40, 0.20, PATH_PHI_RAD]);
         let legs = [Leg::Line { from: a, to: b, duration_s: 5.0 }, Leg::Line { from: b, to: c, duration_s: 5.0 }];
         Self::new(PathName::Elbow, &legs, lead_in_s, 1)
     }

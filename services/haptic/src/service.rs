@@ -34,9 +34,7 @@ pub enum OptionError {
     Bad { option: &'static str, value: String, reason: &'static str },
     #[error("henre-haptic: unknown option {0:?} (see `henre-haptic --help` in docs/haptic.md)")]
     Unknown(String),
-    #[error(
-        "henre-haptic: device backend {0:?} is not available in this build (available: scripted, operator, udp)"
-    )]
+    #[error("henre-haptic: device backend {0:?} is not available in this build (available: scripted, operator, udp)")]
     Unavailable(String),
     #[error(
         "henre-haptic: no device: pass --device scripted|operator|udp or set [haptic.device] backend in the deployment"
@@ -114,29 +112,47 @@ impl ServiceOptions {
                     let v = value(&mut it, "--lead-in")?;
                     lead_in = number(v, "--lead-in", "expected seconds in [0, 600]")?;
                     if !(0.0..=600.0).contains(&lead_in) {
-                        return Err(OptionError::Bad { option: "--lead-in", value: v.clone(), reason: "expected seconds in [0, 600]" });
+                        return Err(OptionError::Bad {
+                            option: "--lead-in",
+                            value: v.clone(),
+                            reason: "expected seconds in [0, 600]",
+                        });
                     }
                 }
                 "--cycles" => {
                     let v = value(&mut it, "--cycles")?;
                     let n: u32 = number(v, "--cycles", "expected an integer in [1, 1000]")?;
                     if !(1..=1000).contains(&n) {
-                        return Err(OptionError::Bad { option: "--cycles", value: v.clone(), reason: "expected an integer in [1, 1000]" });
+                        return Err(OptionError::Bad {
+                            option: "--cycles",
+                            value: v.clone(),
+                            reason: "expected an integer in [1, 1000]",
+                        });
                     }
                     cycles = Some(n);
                 }
                 "--seed" => seed = Some(number(value(&mut it, "--seed")?, "--seed", "expected an unsigned integer")?),
                 "--skill" => skill = Some(unit(value(&mut it, "--skill")?, "--skill")?),
                 "--aggressiveness" => aggr = Some(unit(value(&mut it, "--aggressiveness")?, "--aggressiveness")?),
-                "--bind" => bind = Some(number(value(&mut it, "--bind")?, "--bind", "expected HOST:PORT, e.g. 0.0.0.0:47110")?),
-                "--peer" => peer = Some(number(value(&mut it, "--peer")?, "--peer", "expected HOST:PORT of the device host")?),
+                "--bind" => {
+                    bind = Some(number(value(&mut it, "--bind")?, "--bind", "expected HOST:PORT, e.g. 0.0.0.0:47110")?)
+                }
+                "--peer" => {
+                    peer = Some(number(value(&mut it, "--peer")?, "--peer", "expected HOST:PORT of the device host")?)
+                }
                 "--controller" => {
                     let v = value(&mut it, "--controller")?;
                     cfg.controller = match v.as_str() {
                         "off" => ControllerName::Off,
                         "half" => ControllerName::Half,
                         "full" => ControllerName::Full,
-                        _ => return Err(OptionError::Bad { option: "--controller", value: v.clone(), reason: "expected off, half or full" }),
+                        _ => {
+                            return Err(OptionError::Bad {
+                                option: "--controller",
+                                value: v.clone(),
+                                reason: "expected off, half or full",
+                            });
+                        }
                     };
                 }
                 "--mode" => {
@@ -144,7 +160,13 @@ impl ServiceOptions {
                     cfg.mode = match v.as_str() {
                         "position" => ModeName::Position,
                         "rate" => ModeName::Rate,
-                        _ => return Err(OptionError::Bad { option: "--mode", value: v.clone(), reason: "expected position or rate" }),
+                        _ => {
+                            return Err(OptionError::Bad {
+                                option: "--mode",
+                                value: v.clone(),
+                                reason: "expected position or rate",
+                            });
+                        }
                     };
                 }
                 "--point" => {
@@ -152,7 +174,13 @@ impl ServiceOptions {
                     cfg.control_point = match v.as_str() {
                         "wrist" => PointName::Wrist,
                         "tip" => PointName::Tip,
-                        _ => return Err(OptionError::Bad { option: "--point", value: v.clone(), reason: "expected wrist or tip" }),
+                        _ => {
+                            return Err(OptionError::Bad {
+                                option: "--point",
+                                value: v.clone(),
+                                reason: "expected wrist or tip",
+                            });
+                        }
                     };
                 }
                 "--passivity" => {
@@ -160,7 +188,13 @@ impl ServiceOptions {
                     cfg.passivity.enabled = match v.as_str() {
                         "on" => true,
                         "off" => false,
-                        _ => return Err(OptionError::Bad { option: "--passivity", value: v.clone(), reason: "expected on or off" }),
+                        _ => {
+                            return Err(OptionError::Bad {
+                                option: "--passivity",
+                                value: v.clone(),
+                                reason: "expected on or off",
+                            });
+                        }
                     };
                 }
                 "--swing-rate" => cfg.swing_rate = true,
@@ -197,7 +231,9 @@ impl ServiceOptions {
             }
             Some("udp") => {
                 let (t, l, b0, p0) = match &cfg.device {
-                    DeviceConfig::Udp { timeout_s, max_latency_s, bind, peer } => (*timeout_s, *max_latency_s, Some(*bind), Some(*peer)),
+                    DeviceConfig::Udp { timeout_s, max_latency_s, bind, peer } => {
+                        (*timeout_s, *max_latency_s, Some(*bind), Some(*peer))
+                    }
                     _ => (0.05, 0.02, None, None),
                 };
                 let bind = bind.or(b0).ok_or(OptionError::Missing("--device udp: --bind"))?;
@@ -238,14 +274,15 @@ pub fn seen_from_truth(
     let point = if distal { henre_machine::ControlPoint::Distal } else { henre_machine::ControlPoint::Proximal };
     let p = machine.forward(&truth.joint_position, point);
     let fill = truth.bucket_volume_m3 / bucket_capacity_m3;
-    let scene = crate::operator::Scene { bucket_fill: if fill.is_finite() { fill } else { f64::NAN }, ground_z_m: f64::NAN };
+    let scene =
+        crate::operator::Scene { bucket_fill: if fill.is_finite() { fill } else { f64::NAN }, ground_z_m: f64::NAN };
     Some(([p.theta, p.r, p.z, p.phi], scene))
 }
 
 /// An open device backend (an enum, so the 1 kHz loop has no dynamic dispatch and the summary
 /// can reach each backend's counters).
 pub enum Backend {
-    Scripted(ScriptedDevice, ScriptedPath),
+    Scripted(ScriptedDevice, Box<ScriptedPath>),
     Operator(Box<SimulatedOperator>),
     Udp(Box<UdpDevice>),
 }
@@ -264,7 +301,7 @@ impl Backend {
         Ok(match choice {
             DeviceChoice::Scripted(s) => {
                 let path = ScriptedPath::named(s.path, s.lead_in_s, s.cycles);
-                Backend::Scripted(ScriptedDevice::from_path(path), path)
+                Backend::Scripted(ScriptedDevice::from_path(path), Box::new(path))
             }
             DeviceChoice::Operator(o) => Backend::Operator(Box::new(
                 SimulatedOperator::new(o, &config.mapping).map_err(|e| OptionError::Config(e.to_string()))?,
@@ -386,12 +423,15 @@ mod tests {
         let o = ServiceOptions::parse(&args("--device scripted --path elbow --controller half"), &base).unwrap();
         assert!(matches!(o.device, DeviceChoice::Scripted(ScriptedChoice { path: PathName::Elbow, .. })));
         assert_eq!(o.config.controller, ControllerName::Half);
-        let o = ServiceOptions::parse(&args("--device operator --seed 7 --skill 0.9 --aggressiveness 0.1"), &base).unwrap();
+        let o =
+            ServiceOptions::parse(&args("--device operator --seed 7 --skill 0.9 --aggressiveness 0.1"), &base).unwrap();
         match o.device {
             DeviceChoice::Operator(op) => assert_eq!((op.seed, op.skill, op.aggressiveness), (7, 0.9, 0.1)),
             other => panic!("{other:?}"),
         }
-        let o = ServiceOptions::parse(&args("--device udp --bind 127.0.0.1:0 --peer 127.0.0.1:47111 --mode rate"), &base).unwrap();
+        let o =
+            ServiceOptions::parse(&args("--device udp --bind 127.0.0.1:0 --peer 127.0.0.1:47111 --mode rate"), &base)
+                .unwrap();
         assert!(matches!(o.device, DeviceChoice::Udp { .. }));
         assert_eq!(o.config.mode, ModeName::Rate);
     }
@@ -416,10 +456,22 @@ mod tests {
     #[test]
     fn the_operator_sees_the_true_bucket() {
         let m = henre_machine::Machine::jd47();
-        let q = m.constrained_inverse(&henre_machine::TaskPose::new(0.1, 2.0, 0.2, 1.2), henre_machine::ControlPoint::Proximal).unwrap().joints;
+        let q = m
+            .constrained_inverse(
+                &henre_machine::TaskPose::new(0.1, 2.0, 0.2, 1.2),
+                henre_machine::ControlPoint::Proximal,
+            )
+            .unwrap()
+            .joints;
         let truth = henre_shared_types::PlantTruth { joint_position: q, bucket_volume_m3: 0.035, ..Default::default() };
         let (pose, scene) = seen_from_truth(&m, &truth, false, 0.07).unwrap();
-        assert!((pose[0] - 0.1).abs() < 1e-9 && (pose[1] - 2.0).abs() < 1e-9 && (pose[2] - 0.2).abs() < 1e-9 && (pose[3] - 1.2).abs() < 1e-9, "{pose:?}");
+        assert!(
+            (pose[0] - 0.1).abs() < 1e-9
+                && (pose[1] - 2.0).abs() < 1e-9
+                && (pose[2] - 0.2).abs() < 1e-9
+                && (pose[3] - 1.2).abs() < 1e-9,
+            "{pose:?}"
+        );
         assert!((scene.bucket_fill - 0.5).abs() < 1e-12);
         let (tip, _) = seen_from_truth(&m, &truth, true, 0.07).unwrap();
         assert!((tip[1] - pose[1]).abs() > 0.1, "the tip is not the wrist");
@@ -429,7 +481,8 @@ mod tests {
 
     #[test]
     fn a_scripted_backend_plays_its_path() {
-        let o = ServiceOptions::parse(&args("--device scripted --path arc --lead-in 1"), &HapticConfig::default()).unwrap();
+        let o =
+            ServiceOptions::parse(&args("--device scripted --path arc --lead-in 1"), &HapticConfig::default()).unwrap();
         let mut b = Backend::open(&o.device, &o.config).unwrap();
         assert_eq!(b.duration_s(), Some(6.0));
         let s = b.read(3.5);

@@ -340,11 +340,11 @@ impl UdpBridge {
             }
         };
         let resync = !self.is_fresh(now_s);
-        if let (Some(last), false) = (self.last, resync) {
-            if (p.sequence.wrapping_sub(last.sequence) as i32) <= 0 {
-                self.counters.out_of_order += 1;
-                return None;
-            }
+        if let (Some(last), false) = (self.last, resync)
+            && (p.sequence.wrapping_sub(last.sequence) as i32) <= 0
+        {
+            self.counters.out_of_order += 1;
+            return None;
         }
         let offset = now_s - p.timestamp_us as f64 * 1e-6;
         if resync || !self.min_offset_s.is_finite() {
@@ -447,13 +447,9 @@ impl HapticDevice for UdpDevice {
             }
         }
         match self.bridge.latest(t_s) {
-            Some(p) => DeviceSample {
-                pose: p.pose,
-                velocity: p.velocity,
-                buttons: p.buttons,
-                valid: true,
-                task_space: false,
-            },
+            Some(p) => {
+                DeviceSample { pose: p.pose, velocity: p.velocity, buttons: p.buttons, valid: true, task_space: false }
+            }
             None => DeviceSample::invalid(),
         }
     }
@@ -504,7 +500,13 @@ impl TestPeer {
     }
 
     /// Sends the next pose packet to `to`.
-    pub fn send_pose(&mut self, to: SocketAddr, timestamp_us: u64, pose: [f64; 4], buttons: u32) -> std::io::Result<()> {
+    pub fn send_pose(
+        &mut self,
+        to: SocketAddr,
+        timestamp_us: u64,
+        pose: [f64; 4],
+        buttons: u32,
+    ) -> std::io::Result<()> {
         self.seq = self.seq.wrapping_add(1);
         let p = PosePacket { sequence: self.seq, timestamp_us, pose, velocity: [f64::NAN; 4], buttons };
         self.socket.send_to(&encode_pose(&p), to).map(|_| ())
@@ -533,7 +535,13 @@ mod tests {
     use super::*;
 
     fn pose(seq: u32, ts: u64) -> PosePacket {
-        PosePacket { sequence: seq, timestamp_us: ts, pose: [0.01, 0.02, -0.03, 0.4], velocity: [f64::NAN; 4], buttons: 1 }
+        PosePacket {
+            sequence: seq,
+            timestamp_us: ts,
+            pose: [0.01, 0.02, -0.03, 0.4],
+            velocity: [f64::NAN; 4],
+            buttons: 1,
+        }
     }
 
     fn addr(port: u16) -> SocketAddr {
@@ -618,10 +626,7 @@ mod tests {
         assert!(br.accept(addr(4000), &[0u8; 300], t0 + 0.034).is_none());
         assert!(br.accept(addr(4000), b"hello", t0 + 0.034).is_none());
         let c = br.counters();
-        assert_eq!(
-            (c.accepted, c.foreign_peer, c.out_of_order, c.stale, c.oversized, c.malformed),
-            (2, 1, 2, 1, 1, 1)
-        );
+        assert_eq!((c.accepted, c.foreign_peer, c.out_of_order, c.stale, c.oversized, c.malformed), (2, 1, 2, 1, 1, 1));
         // the last accepted pose is still the one with sequence 3
         assert_eq!(br.latest(t0 + 0.04).unwrap().sequence, 3);
         // timeout: nothing valid for > 50 ms

@@ -8,7 +8,13 @@ use henre_haptic::{HapticConfig, HapticInterface};
 use henre_shared_types::{HapticFeedback, MotionMode, SampleHeader, ServiceId, haptic_flags};
 
 fn handle(pose: [f64; 4], engaged: bool) -> DeviceSample {
-    DeviceSample { pose, velocity: [f64::NAN; 4], buttons: if engaged { buttons::ENGAGE } else { 0 }, valid: true, task_space: false }
+    DeviceSample {
+        pose,
+        velocity: [f64::NAN; 4],
+        buttons: if engaged { buttons::ENGAGE } else { 0 },
+        valid: true,
+        task_space: false,
+    }
 }
 
 fn feedback(bucket: [f64; 4], force: [f64; 4]) -> HapticFeedback {
@@ -158,7 +164,11 @@ fn rate_mode_integrates_the_displacement_and_displays_a_centring_spring() {
         last = h.step(&handle([0.0, 0.0, -0.042, 0.0], true), t);
     }
     assert!((last.command.task_velocity[1] - 0.5).abs() < 1e-12, "{:?}", last.command.task_velocity);
-    assert!((last.command.task_position[1] - (BUCKET[1] + 0.5)).abs() < 1e-9, "1 s at 0.5 m/s: {:?}", last.command.task_position);
+    assert!(
+        (last.command.task_position[1] - (BUCKET[1] + 0.5)).abs() < 1e-9,
+        "1 s at 0.5 m/s: {:?}",
+        last.command.task_position
+    );
     // centring spring 150 N/m pulls the handle back (+z): 6.3 N, limited to 3.3 N
     assert!(last.display.force_n[2] > 3.29 && last.display.force_n[0].abs() < 1e-12);
 }
@@ -190,7 +200,13 @@ fn swing_in_rate_mode_while_the_rest_follows_the_handle() {
 #[test]
 fn a_scripted_task_space_sample_passes_unmapped() {
     let mut h = HapticInterface::new(&HapticConfig::default()).unwrap();
-    let s = DeviceSample { pose: BUCKET, velocity: [0.0, 0.1, 0.0, 0.0], buttons: buttons::ENGAGE, valid: true, task_space: true };
+    let s = DeviceSample {
+        pose: BUCKET,
+        velocity: [0.0, 0.1, 0.0, 0.0],
+        buttons: buttons::ENGAGE,
+        valid: true,
+        task_space: true,
+    };
     let out = h.step(&s, 0.0);
     assert_eq!(out.command.task_position, BUCKET);
     assert_eq!(out.command.task_velocity, [0.0, 0.1, 0.0, 0.0]);

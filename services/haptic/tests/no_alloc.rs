@@ -108,7 +108,15 @@ fn scripted_and_udp_paths_never_allocate() {
     let peer = SocketAddr::from(([127, 0, 0, 1], 47999));
     let mut br = UdpBridge::new(BridgeConfig { peer, timeout_s: 0.05, max_latency_s: 0.02 });
     let pkts: Vec<[u8; 100]> = (1..=100u32)
-        .map(|i| encode_pose(&PosePacket { sequence: i, timestamp_us: i as u64 * 1000, pose: [0.01; 4], velocity: [f64::NAN; 4], buttons: 1 }))
+        .map(|i| {
+            encode_pose(&PosePacket {
+                sequence: i,
+                timestamp_us: i as u64 * 1000,
+                pose: [0.01; 4],
+                velocity: [f64::NAN; 4],
+                buttons: 1,
+            })
+        })
         .collect();
     let junk = [0xAAu8; 300];
     let n = allocations_during(|| {

@@ -72,10 +72,23 @@ fn digs_every_cycle_and_returns() {
     let r = run(&op(3), None, 120.0);
     let done = r.done_s.unwrap_or_else(|| panic!("not done in 120 s: phases {:?}, stats {:?}", r.phases, r.stats));
     assert_eq!(r.stats.cycles_completed, 2, "{:?}", r.phases);
-    for p in [DigPhase::Approach, DigPhase::Penetrate, DigPhase::Drag, DigPhase::Curl, DigPhase::Lift, DigPhase::SwingOut, DigPhase::Dump, DigPhase::SwingBack] {
+    for p in [
+        DigPhase::Approach,
+        DigPhase::Penetrate,
+        DigPhase::Drag,
+        DigPhase::Curl,
+        DigPhase::Lift,
+        DigPhase::SwingOut,
+        DigPhase::Dump,
+        DigPhase::SwingBack,
+    ] {
         assert!(r.phases.contains(&p), "{p:?} missing: {:?}", r.phases);
     }
-    assert!(r.machine.deepest_tip_z < GROUND_Z_M - 0.08, "the bucket must cut into the soil: tip z {}", r.machine.deepest_tip_z);
+    assert!(
+        r.machine.deepest_tip_z < GROUND_Z_M - 0.08,
+        "the bucket must cut into the soil: tip z {}",
+        r.machine.deepest_tip_z
+    );
     assert!(r.stats.detection.is_none(), "no object, no detection: {:?}", r.stats);
     assert!(r.machine.soil_peak_n > 3e3, "digging loads the machine: {}", r.machine.soil_peak_n);
     assert!(r.max_display_n > 0.2 && r.max_display_n <= 3.3 + 1e-9, "felt force {}", r.max_display_n);
@@ -128,7 +141,12 @@ fn aggressive_operators_cut_deeper_and_push_harder() {
     let mut wild = calm.clone();
     wild.aggressiveness = 1.0;
     let (a, b) = (run(&calm, None, 60.0), run(&wild, None, 60.0));
-    assert!(b.machine.deepest_tip_z < a.machine.deepest_tip_z - 0.015, "{} vs {}", b.machine.deepest_tip_z, a.machine.deepest_tip_z);
+    assert!(
+        b.machine.deepest_tip_z < a.machine.deepest_tip_z - 0.015,
+        "{} vs {}",
+        b.machine.deepest_tip_z,
+        a.machine.deepest_tip_z
+    );
     assert!(b.machine.soil_peak_n > a.machine.soil_peak_n, "{} vs {}", b.machine.soil_peak_n, a.machine.soil_peak_n);
 }
 
@@ -141,7 +159,10 @@ fn print_runs() {
             let mut o = op(seed);
             o.skill = skill;
             let r = run(&o, object, 120.0);
-            eprintln!("skill {skill} seed {seed}: done {:?} stats {:?} object peak {:.0} N contact {:.2} s phases {:?}", r.done_s, r.stats, r.machine.object_peak_n, r.machine.object_contact_s, r.phases);
+            eprintln!(
+                "skill {skill} seed {seed}: done {:?} stats {:?} object peak {:.0} N contact {:.2} s phases {:?}",
+                r.done_s, r.stats, r.machine.object_peak_n, r.machine.object_contact_s, r.phases
+            );
         }
     }
 }
@@ -160,7 +181,12 @@ fn force_above_the_tolerance_makes_the_person_back_off_after_the_reaction_time()
     assert_eq!(b.stats.force_peaks, 0, "{:?}", b.stats);
     assert!(!b.phases.contains(&DigPhase::BackOff));
     // backing off makes the cut shallower
-    assert!(a.machine.deepest_tip_z > b.machine.deepest_tip_z, "{} vs {}", a.machine.deepest_tip_z, b.machine.deepest_tip_z);
+    assert!(
+        a.machine.deepest_tip_z > b.machine.deepest_tip_z,
+        "{} vs {}",
+        a.machine.deepest_tip_z,
+        b.machine.deepest_tip_z
+    );
 }
 
 #[test]

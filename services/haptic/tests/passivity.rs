@@ -32,11 +32,11 @@ fn simulate(passivity: bool, feedforward_gain: f64, human_share: f64, t_end_s: f
     // share the deficit between the ports: the environment port's β2 is applied by the "planner"
     // below (a velocity reduction −β2 F_e of the machine)
     cfg.passivity.human_share = human_share;
-    let (s_v, s_f) = (cfg.mapping.velocity_scale, cfg.mapping.force_scale);
+    let s_v = cfg.mapping.velocity_scale;
     let mut iface = HapticInterface::new(&cfg).unwrap();
     // hand: 0.3 kg, 600 N/m grip, lightly damped, aiming 1 cm (25 cm at the bucket) into the object
-    let (m_h, k_hand) = (0.3, 600.0);
-    let b_hand = 2.0 * 0.25 * (k_hand * m_h as f64).sqrt();
+    let (m_h, k_hand) = (0.3f64, 600.0f64);
+    let b_hand = 2.0 * 0.25 * (k_hand * m_h).sqrt();
     // machine: first-order position servo (τ = 60 ms) with a 10 ms transport delay
     let (tau, delay) = (0.06, 10usize);
     // object: 0.05 m beyond the start, 400 kN/m
@@ -48,7 +48,12 @@ fn simulate(passivity: bool, feedforward_gain: f64, human_share: f64, t_end_s: f
     let goal = 0.05 / s_v + 0.0027;
     let mut x_b = r0;
     let mut cmd_hist = [r0; 64];
-    let mut fb = HapticFeedback { header: SampleHeader::new(ServiceId::Planner), bucket_pose: [0.0, r0, 0.0, 1.0], beta: [1.0; 2], ..Default::default() };
+    let mut fb = HapticFeedback {
+        header: SampleHeader::new(ServiceId::Planner),
+        bucket_pose: [0.0, r0, 0.0, 1.0],
+        beta: [1.0; 2],
+        ..Default::default()
+    };
     let mut touched_at = None;
     let mut in_contact = false;
     let mut losses = 0;
@@ -57,7 +62,13 @@ fn simulate(passivity: bool, feedforward_gain: f64, human_share: f64, t_end_s: f
     for k in 0..n {
         let t = k as f64 * dt;
         iface.offer_feedback(&fb, t);
-        let sample = DeviceSample { pose: [0.0, 0.0, -p, 0.0], velocity: [0.0, 0.0, -v, 0.0], buttons: buttons::ENGAGE, valid: true, task_space: false };
+        let sample = DeviceSample {
+            pose: [0.0, 0.0, -p, 0.0],
+            velocity: [0.0, 0.0, -v, 0.0],
+            buttons: buttons::ENGAGE,
+            valid: true,
+            task_space: false,
+        };
         let out = iface.step(&sample, t);
         let x_h = out.command.task_position[1];
         // the machine
@@ -88,7 +99,9 @@ fn simulate(passivity: bool, feedforward_gain: f64, human_share: f64, t_end_s: f
         p += v * dt;
     }
     let sec = (1.0 / dt) as usize;
-    let pp = |w: &[f64]| w.iter().cloned().fold(f64::NEG_INFINITY, f64::max) - w.iter().cloned().fold(f64::INFINITY, f64::min);
+    let pp = |w: &[f64]| {
+        w.iter().cloned().fold(f64::NEG_INFINITY, f64::max) - w.iter().cloned().fold(f64::INFINITY, f64::min)
+    };
     let late = &forces[forces.len() - sec..];
     Contact {
         min_energy_j: iface.observer().min_energy_j(),
@@ -135,7 +148,10 @@ fn the_human_port_alone_stabilises_the_contact_but_cannot_keep_v_s_non_negative(
     // the deficit of the impact cannot be dissipated there (a known limit of one-port damping)
     let c = simulate(true, 1.0, 1.0, 8.0);
     let off = simulate(false, 1.0, 1.0, 8.0);
-    eprintln!("human port only: min V_s {:.1} J, late p-p {:.0} N, losses {}", c.min_energy_j, c.late_pp_n, c.contact_losses);
+    eprintln!(
+        "human port only: min V_s {:.1} J, late p-p {:.0} N, losses {}",
+        c.min_energy_j, c.late_pp_n, c.contact_losses
+    );
     assert!(c.late_pp_n < 0.1 * off.late_pp_n, "{} vs {}", c.late_pp_n, off.late_pp_n);
     assert!(c.min_energy_j < -1.0, "documented limit: {}", c.min_energy_j);
 }

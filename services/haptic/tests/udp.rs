@@ -49,7 +49,13 @@ fn loopback_pose_in_force_out_and_only_the_peer_is_heard() {
     stranger.send_pose(to, 2_000, [9.0, 9.0, 9.0, 9.0], buttons::ENGAGE).unwrap();
     peer.send_raw(to, b"not a packet").unwrap();
     peer.send_raw(to, &[0u8; 1500]).unwrap();
-    let mut bad = encode_pose(&PosePacket { sequence: 2, timestamp_us: 2_000, pose: [5.0; 4], velocity: [f64::NAN; 4], buttons: 1 });
+    let mut bad = encode_pose(&PosePacket {
+        sequence: 2,
+        timestamp_us: 2_000,
+        pose: [5.0; 4],
+        velocity: [f64::NAN; 4],
+        buttons: 1,
+    });
     bad[40] ^= 1;
     peer.send_raw(to, &bad).unwrap();
     let s = read_until(&mut dev, 0.002, |d| {
@@ -60,7 +66,10 @@ fn loopback_pose_in_force_out_and_only_the_peer_is_heard() {
     assert_eq!((c.accepted, c.foreign_peer, c.malformed, c.oversized, c.checksum), (1, 1, 1, 1, 1), "{c:?}");
     assert_eq!(s.pose, [0.01, 0.02, -0.03, 0.4], "rejected datagrams have no effect");
     // force out to the peer
-    dev.display(&DeviceDisplay { force_n: [0.5, -1.0, 2.0], saturated: true, engaged: true, ..Default::default() }, 0.002);
+    dev.display(
+        &DeviceDisplay { force_n: [0.5, -1.0, 2.0], saturated: true, engaged: true, ..Default::default() },
+        0.002,
+    );
     let start = Instant::now();
     let f = loop {
         if let Some(f) = peer.recv_force() {
@@ -78,8 +87,20 @@ fn loopback_pose_in_force_out_and_only_the_peer_is_heard() {
 
 fn pose_strategy() -> impl Strategy<Value = PosePacket> {
     let f = -10.0f64..10.0;
-    (any::<u32>(), any::<u64>(), [f.clone(), f.clone(), f.clone(), f.clone()], [f.clone(), f.clone(), f.clone(), f], 0u32..4)
-        .prop_map(|(sequence, timestamp_us, pose, velocity, buttons)| PosePacket { sequence, timestamp_us, pose, velocity, buttons })
+    (
+        any::<u32>(),
+        any::<u64>(),
+        [f.clone(), f.clone(), f.clone(), f.clone()],
+        [f.clone(), f.clone(), f.clone(), f],
+        0u32..4,
+    )
+        .prop_map(|(sequence, timestamp_us, pose, velocity, buttons)| PosePacket {
+            sequence,
+            timestamp_us,
+            pose,
+            velocity,
+            buttons,
+        })
 }
 
 proptest! {

@@ -2,7 +2,7 @@
 //! (position mode, first order with a speed limit), slowed by soil below the ground and stopped
 //! by a buried box; the planner's feedback is the virtual coupling F_h = −k_h (x_h − x_b)
 //! (Eq. 7.2) with the achieved pose x_b. Not the plant: just enough physics to close the loop.
-#![allow(dead_code)]
+#![allow(dead_code, clippy::needless_range_loop)]
 
 use henre_shared_types::{HapticCommand, HapticFeedback, MotionMode, SampleHeader, ServiceId, haptic_flags};
 
