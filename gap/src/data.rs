@@ -432,12 +432,14 @@ pub fn from_log(log: &RunLog, machine: &Machine) -> Result<Trace, GapError> {
     Ok(Trace { t, tick, inputs, sensors, rates, gamma, soil, object, reference, ok, measured, rate_hz: 1.0 / dt, notes })
 }
 
-/// Half-span of the velocity stencil (s): wide enough that a 12-bit position sensor's
-/// quantisation does not dominate the velocity residual.
+/// Half-span of the velocity stencil (s): wide enough that sensor noise and a 12-bit position
+/// sensor's quantisation do not dominate the velocity residual.
 pub const VELOCITY_HALF_SPAN_S: f64 = 0.025;
 
-/// Central difference of the positions over ±[`VELOCITY_HALF_SPAN_S`] (at least one row each
-/// side), one-sided at the ends and next to excluded rows.
+/// Velocity by a boxcar differentiator: (mean of the positions over the next h rows − mean over
+/// the previous h rows) / (difference of their mean times), h = [`VELOCITY_HALF_SPAN_S`] of
+/// rows (at least 1); truncated at the ends (the row itself stands in for an empty side). Rows
+/// not `ok` give NaN, and a stencil reaching a NaN gives NaN.
 pub fn differentiate(t: &[f64], frames: &[SensorFrame], ok: &[bool]) -> Vec<[f64; 4]> {
     let n = t.len();
     let mut out = vec![[0.0; 4]; n];
@@ -446,25 +448,35 @@ pub fn differentiate(t: &[f64], frames: &[SensorFrame], ok: &[bool]) -> Vec<[f64
     }
     let dt = (t[n - 1] - t[0]) / (n - 1) as f64;
     let h = ((VELOCITY_HALF_SPAN_S / dt).round() as usize).max(1);
+    // prefix sums of time and of each position
+    let mut pt = vec![0.0; n + 1];
+    let mut px = vec![[0.0; 4]; n + 1];
+    for k in 0..n {
+        pt[k + 1] = pt[k] + t[k];
+        for i in 0..4 {
+            let x = if ok[k] { frames[k].position[i] } else { f64::NAN };
+            px[k + 1][i] = px[k][i] + x;
+        }
+    }
     for k in 0..n {
         if !ok[k] {
             out[k] = [f64::NAN; 4];
             continue;
         }
-        let mut a = k.saturating_sub(h);
-        while a < k && !ok[a] {
-            a += 1;
-        }
-        let mut b = (k + h).min(n - 1);
-        while b > k && !ok[b] {
-            b -= 1;
-        }
-        if b == a {
+        let (la, lb) = (k.saturating_sub(h), k); // [la, lb)
+        let (ra, rb) = (k + 1, (k + 1 + h).min(n)); // [ra, rb)
+        let (la, lb) = if lb > la { (la, lb) } else { (k, k + 1) };
+        let (ra, rb) = if rb > ra { (ra, rb) } else { (k, k + 1) };
+        let tl = (pt[lb] - pt[la]) / (lb - la) as f64;
+        let tr = (pt[rb] - pt[ra]) / (rb - ra) as f64;
+        let d = tr - tl;
+        if !(d > 0.0) {
             continue;
         }
-        let d = t[b] - t[a];
         for i in 0..4 {
-            out[k][i] = (frames[b].position[i] - frames[a].position[i]) / d;
+            let xl = (px[lb][i] - px[la][i]) / (lb - la) as f64;
+            let xr = (px[rb][i] - px[ra][i]) / (rb - ra) as f64;
+            out[k][i] = (xr - xl) / d;
         }
     }
     out

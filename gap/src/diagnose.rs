@@ -13,10 +13,13 @@
 //! steps halving from 0.2 of the normalised range); the held-out residual ranks them. Greedy
 //! forward selection: the best candidate is added while its held-out gain is **significant**:
 //! the held-out objective falls by at least `min_gain` (default 5 %) *and* the paired per-window
-//! improvement has a t statistic ≥ `min_t` (default 3) over the held-out windows *and* the
+//! improvement has a t statistic ≥ `min_t` (default 2) over the held-out windows *and* the
 //! NRMSE drop is at least `min_share` (default 3 %) of the simulator's original NRMSE. The verdict is
 //! `explained` if at least one effect was added and the held-out NRMSE shrank by at least
-//! `explained_shrink` (default 40 %); otherwise `unexplained`, with the location.
+//! `explained_shrink` (default 25 %: the rest is typically the floor of sensor noise and
+//! quantisation, NRMSE ≈ 0.03–0.05 on the synthetic logs); otherwise `unexplained`, with the location. After the first
+//! round only the `later_rounds_top` (6) candidates with the best held-out result of round 1 are
+//! refitted (speed; an effect that does nothing alone rarely matters in a pair).
 
 use std::collections::BTreeMap;
 
@@ -62,6 +65,9 @@ pub struct DiagnoseOptions {
     pub dynamic_budget_s: f64,
     /// Evaluations per fitted parameter (coarse scan + pattern search).
     pub evals_per_param: usize,
+    /// After the first round only this many candidates (best held-out objective of round 1)
+    /// are refitted.
+    pub later_rounds_top: usize,
 }
 
 impl Default for DiagnoseOptions {
@@ -74,13 +80,14 @@ impl Default for DiagnoseOptions {
             candidates: EffectId::ALL.into_iter().filter(|&e| e != EffectId::SensorNoise).collect(),
             max_effects: 3,
             min_gain: 0.05,
-            min_t: 3.0,
+            min_t: 2.0,
             min_share: 0.03,
-            explained_shrink: 0.4,
+            explained_shrink: 0.25,
             offset: OffsetMode::Auto,
             train_budget_s: 16.0,
             dynamic_budget_s: 4.0,
-            evals_per_param: 16,
+            evals_per_param: 12,
+            later_rounds_top: 6,
         }
     }
 }
@@ -576,6 +583,16 @@ pub fn diagnose(data: &Data, machine: &Machine, opts: &DiagnoseOptions) -> Resul
             if significant && best.as_ref().is_none_or(|b| hn < b.3) {
                 best = Some((id, fit.effects, hold, hn, gain));
             }
+        }
+        if round == 1 {
+            let mut r1: Vec<(EffectId, f64)> = rows
+                .iter()
+                .filter(|r| r.round == 1)
+                .filter_map(|r| EffectId::from_name(&r.name).map(|id| (id, r.heldout_nrmse)))
+                .collect();
+            r1.sort_by(|a, b| a.1.total_cmp(&b.1));
+            let top: Vec<EffectId> = r1.iter().take(opts.later_rounds_top).map(|r| r.0).collect();
+            remaining.retain(|id| top.contains(id));
         }
         let Some((id, eff, hold, hn, _)) = best else { break };
         chosen.push(ChosenEffect {

@@ -173,9 +173,22 @@ pub fn evaluate(
     scratch: &Path,
     progress: &mut dyn FnMut(&CaseResult),
 ) -> Result<Evaluation, GapError> {
+    evaluate_range(0, cases, seed, machine, opts, scratch, progress)
+}
+
+/// Cases `first..first + cases` (to re-run a single case).
+pub fn evaluate_range(
+    first: usize,
+    cases: usize,
+    seed: u64,
+    machine: &Machine,
+    opts: &DiagnoseOptions,
+    scratch: &Path,
+    progress: &mut dyn FnMut(&CaseResult),
+) -> Result<Evaluation, GapError> {
     let start = std::time::Instant::now();
     let mut results = Vec::with_capacity(cases);
-    for k in 0..cases {
+    for k in first..first + cases {
         let r = run_case(k, seed, machine, opts, scratch)?;
         progress(&r);
         results.push(r);

@@ -243,8 +243,13 @@ impl Replayer {
                 if c < 8 {
                     return sim - channel_value(&self.meas[j], &rm[j], c);
                 }
-                // pressures and flow: the closest measured value within ±tolerance
-                let mut best = f64::NAN;
+                // pressures and flow: the closest measured value within ±tolerance (searched
+                // only when the direct difference is not already small)
+                let direct = sim - channel_value(&self.meas[j], &rm[j], c);
+                if direct.abs() < if c == 17 { 1.0e-5 } else { 0.1e6 } {
+                    return direct;
+                }
+                let mut best = direct;
                 for q in j.saturating_sub(tol)..=(j + tol).min(last) {
                     let d = sim - channel_value(&self.meas[q], &rm[q], c);
                     if !(d.abs() >= best.abs()) {

@@ -5,7 +5,8 @@
 //! Scenarios: `excite-a` (training, 20 s) and `excite-b` (held out, 15 s) — every actuator
 //! follows seeded minimum-jerk moves in cylinder space (position mode through the supervisor):
 //! holds and starts from rest, reversals without a pause, long and short moves, several
-//! actuators at once (flow demand, γ < 1) — plus the SPEC §4 `arc` and `elbow` paths through
+//! actuators at once (flow demand, γ < 1); `excite-60` the same for 60 s (benchmark) — plus the
+//! SPEC §4 `arc` and `elbow` paths through
 //! the planner for the thesis case.
 
 use std::path::{Path, PathBuf};
@@ -38,6 +39,9 @@ pub struct ExciteSource {
     y0: Option<[f64; 4]>,
 }
 
+/// Mean speed of a move per actuator (rad/s, m/s).
+pub const EXCITE_SPEED: [f64; 4] = [0.10, 0.022, 0.025, 0.03];
+
 /// Largest offset from the start position per actuator (rad, m).
 pub const EXCITE_AMPLITUDE: [f64; 4] = [0.30, 0.09, 0.11, 0.09];
 
@@ -47,20 +51,21 @@ impl ExciteSource {
         let moves = std::array::from_fn(|i| {
             let mut v = Vec::new();
             let a = EXCITE_AMPLITUDE[i];
-            let mut t = 0.5 + rng.random_range(0.0..0.8);
+            let mut t = 0.5 + rng.random_range(0.0..1.5);
             let mut pos: f64 = 0.0;
-            while t < duration_s - 1.0 {
+            while t < duration_s - 1.5 {
                 let reversal = rng.random_bool(0.35);
-                let len = rng.random_range(0.5..2.0_f64);
                 let target = if reversal && pos != 0.0 {
                     -pos.signum() * rng.random_range(0.3..1.0) * a
                 } else {
                     rng.random_range(-1.0..1.0) * a
                 };
+                // mean speed EXCITE_SPEED × [0.5, 1.5]: minimum-jerk peaks at 1.9× the mean
+                let len = ((target - pos).abs() / (EXCITE_SPEED[i] * rng.random_range(0.5..1.5))).clamp(0.4, 4.0);
                 let t1 = (t + len).min(duration_s - 0.5);
                 v.push(Move { t0: t, t1, from: pos, to: target });
                 pos = target;
-                t = t1 + if reversal || rng.random_bool(0.3) { 0.0 } else { rng.random_range(0.3..1.5) };
+                t = t1 + if reversal && rng.random_bool(0.5) { 0.0 } else { rng.random_range(0.3..2.5) };
             }
             v
         });
@@ -110,7 +115,7 @@ impl CommandSource for ExciteSource {
 }
 
 /// The synthetic scenarios.
-pub const SCENARIOS: [&str; 4] = ["excite-a", "excite-b", "arc", "elbow"];
+pub const SCENARIOS: [&str; 5] = ["excite-a", "excite-b", "excite-60", "arc", "elbow"];
 
 /// The plant config of a synthetic "real" machine: reduced plus `effects` (electro-proportional
 /// relief, as the ELS scenarios).
@@ -133,9 +138,13 @@ pub fn run_scenario(
     let opts = RunOptions { out_dir: Some(dir.clone()), settle_s: 1.0, ..RunOptions::default() };
     let sim = |e: &dyn std::fmt::Display| GapError::Sim(format!("{scenario}: {e}"));
     match scenario {
-        "excite-a" | "excite-b" => {
-            let (dur, s) = if scenario == "excite-a" { (20.0, seed) } else { (15.0, seed.wrapping_add(0x9e37_79b9)) };
-            let mut src = ExciteSource::new(if scenario == "excite-a" { "excite-a" } else { "excite-b" }, dur, s);
+        "excite-a" | "excite-b" | "excite-60" => {
+            let (name, dur, s) = match scenario {
+                "excite-a" => ("excite-a", 20.0, seed),
+                "excite-b" => ("excite-b", 15.0, seed.wrapping_add(0x9e37_79b9)),
+                _ => ("excite-60", 60.0, seed.wrapping_add(0x3c6e_f372)),
+            };
+            let mut src = ExciteSource::new(name, dur, s);
             let config = LoopConfig { plant: plant.clone(), ..LoopConfig::default() };
             run(&config, machine, seed, &mut src, &mut NoEnvironment, &opts).map_err(|e| sim(&e))?;
         }
@@ -214,17 +223,23 @@ pub fn synth(
     Ok(SynthOutput { real, holdout, truth: tp })
 }
 
-/// Effects the random cases draw from, with parameter draws that make a visible gap.
-pub const EVAL_POOL: [EffectId; 9] = [
+/// Effects the random cases draw from, with parameter draws that make a visible gap. Left out
+/// (see docs/gap.md): `backlash` (the drive side of the gap is not measured, so every reset
+/// loses the backlash state), `rigid_body` (on the reduced structure it only adds inertial
+/// pressure, below the noise of the quasi-static pressures), `flow_meter_lag` (the fixed pump
+/// delivers a near-constant flow: nothing to lag), `temperature` (with a measured, nearly
+/// constant oil temperature it is a symmetric `flow_gain`), `sensor_noise` (the measurement).
+pub const EVAL_POOL: [EffectId; 10] = [
     EffectId::FlowGain,
     EffectId::Deadband,
     EffectId::SpoolDelay,
+    EffectId::PilotStarvation,
     EffectId::PumpSaturation,
+    EffectId::CompensatorSaturation,
     EffectId::Friction,
-    EffectId::Leakage,
-    EffectId::RigidBody,
-    EffectId::Backlash,
     EffectId::OilCompliance,
+    EffectId::Leakage,
+    EffectId::ReliefBypassDependence,
 ];
 
 fn sign(rng: &mut Pcg64Mcg) -> f64 {
@@ -247,10 +262,18 @@ pub fn draw_effect(e: &mut Effects, id: EffectId, rng: &mut Pcg64Mcg) {
             set("offset_m", sign(rng) * rng.random_range(0.3e-3..1.0e-3));
         }
         EffectId::SpoolDelay => {
-            set("pwm_hz", rng.random_range(8.0..20.0));
-            set("delay_s", rng.random_range(0.01..0.04));
+            set("pwm_hz", rng.random_range(30.0..60.0));
+            set("delay_s", rng.random_range(0.02..0.045));
+        }
+        EffectId::PilotStarvation => {
+            set("dp_reducer_pa", rng.random_range(2.0e6..2.8e6));
+            set("exponent", rng.random_range(1.5..3.0));
         }
         EffectId::PumpSaturation => set("efficiency_loss", rng.random_range(0.2..0.4)),
+        EffectId::CompensatorSaturation => {
+            set("margin_scale", rng.random_range(0.4..0.7));
+            set("min_opening", rng.random_range(0.05..0.2));
+        }
         EffectId::Friction => {
             set("coulomb_n", rng.random_range(1500.0..4000.0));
             set("bv_extend_ns_m", rng.random_range(1.0e4..4.0e4));
@@ -260,11 +283,13 @@ pub fn draw_effect(e: &mut Effects, id: EffectId, rng: &mut Pcg64Mcg) {
             set("piston_m3s_pa", rng.random_range(2.0e-11..8.0e-11));
             set("spool_m3s_pa", rng.random_range(1.0e-11..5.0e-11));
         }
-        EffectId::RigidBody => set("inertia_scale", rng.random_range(1.5..3.0)),
-        EffectId::Backlash => set("gap_rad", rng.random_range(0.03..0.08)),
         EffectId::OilCompliance => {
             set("bulk_modulus_pa", rng.random_range(2.0e8..6.0e8));
             set("line_volume_m3", rng.random_range(5.0e-4..2.0e-3));
+        }
+        EffectId::ReliefBypassDependence => {
+            set("knee_m3s", rng.random_range(3.3e-4..5.0e-4));
+            set("rise_per_m3s", rng.random_range(500.0..2000.0));
         }
         _ => {}
     }

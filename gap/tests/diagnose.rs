@@ -187,3 +187,25 @@ fn nan_runs_are_excluded_and_reported() {
     let _: Option<GapError> = None;
     let _ = OffsetMode::Auto;
 }
+
+/// The small version of `henre gap evaluate` (the full one: DIAGNOSIS.md): two single-effect
+/// cases, a pair and a null case, diagnosed blind.
+#[test]
+fn small_blind_evaluation() {
+    let m = Machine::jd47();
+    let opts = DiagnoseOptions {
+        candidates: henre_gap::synth::EVAL_POOL.to_vec(),
+        train_budget_s: 10.0,
+        evals_per_param: 10,
+        ..DiagnoseOptions::default()
+    };
+    let ev = henre_gap::evaluate::evaluate(4, 77, &m, &opts, &dir("eval"), &mut |_| {}).unwrap();
+    assert_eq!((ev.single_cases, ev.pair_cases, ev.null_cases), (2, 1, 1));
+    assert_eq!(ev.null_correct_rate, 1.0, "{:#?}", ev.results);
+    assert_eq!(ev.single_effect_accuracy, 1.0, "{:#?}", ev.results);
+    assert!(ev.median_heldout_shrink > 0.5, "{:#?}", ev.results);
+    let json = serde_json::to_value(&ev).unwrap();
+    for k in ["cases", "single_effect_accuracy", "pair_accuracy", "location_accuracy", "median_heldout_shrink", "null_correct_rate", "wall_seconds"] {
+        assert!(json.get(k).is_some(), "{k}");
+    }
+}

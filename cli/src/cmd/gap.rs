@@ -108,6 +108,9 @@ pub struct EvaluateArgs {
     pub cases: usize,
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
+    /// Index of the first case (to re-run one case of a seed: `--first K --cases 1`).
+    #[arg(long, default_value_t = 0)]
+    pub first: usize,
     /// Scratch directory for the synthetic logs (default: the system temp dir).
     #[arg(long)]
     pub scratch: Option<PathBuf>,
@@ -216,7 +219,7 @@ fn run_evaluate(a: EvaluateArgs) -> anyhow::Result<()> {
     let scratch = a.scratch.clone().unwrap_or_else(|| std::env::temp_dir().join(format!("henre-gap-eval-{}", std::process::id())));
     let opts = DiagnoseOptions::default();
     let quiet = a.json;
-    let ev = henre_gap::evaluate::evaluate(a.cases, a.seed, &m, &opts, &scratch, &mut |r| {
+    let ev = henre_gap::evaluate::evaluate_range(a.first, a.cases, a.seed, &m, &opts, &scratch, &mut |r| {
         if !quiet {
             eprintln!(
                 "case {:3} {:?} truth [{}] found [{}] {:?} {} loc {}/{} {} shrink {:.0} % ({:.1} s)",
