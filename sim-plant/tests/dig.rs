@@ -284,3 +284,72 @@ fn the_script_is_tracked_in_free_air() {
         }
     }
 }
+
+/// λ (Eq. 6.10) on the plant: with a small bucket that fills early in the drag, the soil can no
+/// longer relieve tangentially, the force on the bucket builds well above the empty-bucket drag
+/// force until the hydraulics stall (the tip stops although the script keeps pulling and the
+/// stick's loaded port approaches the supply pressure).
+#[test]
+fn full_bucket_force_builds_until_the_hydraulics_stall() {
+    let m = machine();
+    // teeth first: the drag runs along −e_t (φ near π − δ), where the soil relieves only
+    // tangentially (T_rt) — the relief that λ stops
+    let params = DigParams {
+        r_far_m: 2.65,
+        r_near_m: 2.3,
+        dig_phi_rad: 2.6,
+        cut_depth_m: 0.12,
+        z_min_m: -0.5,
+        ..DigParams::default()
+    };
+    let mut cfg = SoilConfig::default();
+    cfg.bucket.capacity_m3 = 0.008;
+    for (level, spec) in [("reduced", "none"), ("hifi", "all,-sensor_noise")] {
+        let mut sl = Soil::new(&cfg).unwrap();
+        // (only penetrate and drag are run: the rest of this script need not be reachable)
+        let start = DigController::new(&m, &params).actuator_target(&params.start_pose()).unwrap();
+        let mut p = plant_with(spec, Regulator::ElectroProportional, |c| c.initial.actuators = Some(start));
+        let script = DigScript::new(&params, &sl);
+        let mut ctl = DigController::new(&m, &params);
+        let mut sensors = SensorFrame { position: p.actuators(), valid: sensor_bits::POSITION, ..Default::default() };
+        let t_end = params.phase_s[0] + params.phase_s[1];
+        let (mut before, mut n_before): (f64, f64) = (0.0, 0.0);
+        let mut t_full = f64::NAN;
+        let mut peak_after: f64 = 0.0;
+        let mut r_late = Vec::new();
+        let mut p_margin_late: f64 = f64::INFINITY;
+        for k in 0..(t_end * 1000.0) as usize {
+            let t = k as f64 * 1e-3;
+            let v = ctl.voltages(&script.target(t), &script.target(t + 0.01), &sensors);
+            let (s, truth) = p.step(&inputs(v, params.relief_voltage_v), true, &mut sl);
+            sensors = s;
+            let f = truth.bucket_force[0].hypot(truth.bucket_force[1]);
+            let drag = t >= params.phase_s[0];
+            if truth.bucket_volume_m3 >= cfg.bucket.capacity_m3 - 1e-12 {
+                if t_full.is_nan() {
+                    t_full = t;
+                }
+                peak_after = peak_after.max(f);
+            } else if drag && truth.soil_contact == 1 {
+                before += f;
+                n_before += 1.0;
+            }
+            if t > t_end - 0.5 {
+                r_late.push(m.forward(&truth.joint_position, ControlPoint::Distal).r);
+                // the stick drags in (cylinder extends): its cap side is the loaded port
+                p_margin_late = p_margin_late.min(s.supply_pressure_pa - s.cap_pressure_pa[2]);
+            }
+        }
+        let mean_before = before / n_before.max(1.0);
+        eprintln!(
+            "{level}: full at {t_full} s, empty drag {mean_before} N, after {peak_after} N, P_s − P_c3 {p_margin_late} Pa"
+        );
+        assert!(t_full < t_end - 1.0, "{level}: the small bucket fills during the drag ({t_full} s)");
+        assert!(n_before > 100.0, "{level}: dragged before filling");
+        assert!(peak_after > 2.0 * mean_before, "{level}: force builds: {peak_after} N vs {mean_before} N empty");
+        let speed = (r_late[0] - r_late[r_late.len() - 1]) / 0.5;
+        let script_speed = (params.r_far_m - params.r_near_m) / params.phase_s[1];
+        assert!(speed < 0.15 * script_speed, "{level}: stalled: {speed} m/s vs the script's {script_speed} m/s");
+        assert!(p_margin_late < 1.5e6, "{level}: the stick's loaded port near P_s: margin {p_margin_late} Pa");
+    }
+}
