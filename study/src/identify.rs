@@ -17,7 +17,7 @@ use std::time::Instant;
 use henre_closed_loop::{ClosedLoop, LoopConfig, LoopError, SourceCommand};
 use henre_force::{
     ArmJoint, ForceError, ForceParams, FrictionParams, IdentPlan, IdentPlanConfig, IdentTick, Identification,
-    LlsMethod, LoadCell, ParameterRow, SegmentConfig, identify, mse_per_dof, parameter_table, samples_from_windows,
+    LlsMethod, LoadCell, ParameterRow, SegmentConfig, Window, identify, mse_per_dof, parameter_table, samples_from_windows,
     segment_windows,
 };
 use henre_machine::{ControlPoint, CylinderId, Machine};
@@ -26,6 +26,7 @@ use henre_shared_types::{HapticCommand, MotionMode, SampleHeader, ServiceId, hap
 use henre_sim_plant::dig::{DigParams, DigScript, start_actuators};
 use henre_sim_plant::soil::{Soil, SoilConfig};
 use henre_sim_plant::{EffectId, Effects, NoEnvironment, PlantConfig};
+use henre_runlog::csv::{CsvLogWriter, LogRecord, RunLog};
 use serde::Serialize;
 
 /// Errors of the identification study.
@@ -41,6 +42,8 @@ pub enum IdentifyError {
     Dig(String),
     #[error("soil: {0}")]
     Soil(String),
+    #[error("run log: {0}")]
+    Log(String),
 }
 
 /// Where the constant-speed windows come from.
@@ -134,7 +137,7 @@ pub struct IdentTables {
     /// dynamics, noise).
     pub mse_sequential_n2: [f64; 3],
     pub mse_concurrent_n2: [f64; 3],
-    pub mse_truth_n2: [f64; 3],
+    pub mse_truth_n2: Option<[f64; 3]>,
     /// Table 5.2.
     pub parameters: Vec<ParameterRow>,
     #[serde(skip)]
@@ -155,27 +158,75 @@ pub fn fit(
         WindowSource::Plan => run.plan.windows(),
         WindowSource::Segmented => segment_windows(&run.ticks, seg),
     };
-    let samples = samples_from_windows(machine, &run.ticks, &w, seg);
+    fit_ticks(machine, &run.ticks, &w, windows, Some(&run.truth), seg)
+}
+
+/// Fit both LLS variants to the windows `w` of a log (`truth` when known).
+pub fn fit_ticks(
+    machine: &Machine,
+    ticks: &[IdentTick],
+    w: &[Window],
+    windows: WindowSource,
+    truth: Option<&ForceParams>,
+    seg: &SegmentConfig,
+) -> Result<IdentTables, IdentifyError> {
+    let samples = samples_from_windows(machine, ticks, w, seg);
     let seq: Identification = identify(&samples, LlsMethod::Sequential)?;
     let con: Identification = identify(&samples, LlsMethod::Concurrent)?;
     let mut unidentified = seq.unidentified.clone();
     unidentified.extend(con.unidentified.iter().cloned());
     let mut sp = seq.params.clone();
-    sp.description = format!("sequential LLS on {} windows of a simulated identification run", w.len());
+    sp.description = format!("sequential LLS on {} constant-speed windows", w.len());
     let mut cp = con.params.clone();
-    cp.description = format!("concurrent LLS on {} windows of a simulated identification run", w.len());
+    cp.description = format!("concurrent LLS on {} constant-speed windows", w.len());
     Ok(IdentTables {
         windows,
         window_count: w.len(),
         samples: seq.samples,
         mse_sequential_n2: seq.mse_n2,
         mse_concurrent_n2: con.mse_n2,
-        mse_truth_n2: mse_per_dof(&run.truth, &samples),
-        parameters: parameter_table(&seq.params, &con.params, Some(&run.truth)),
+        mse_truth_n2: truth.map(|t| mse_per_dof(t, &samples)),
+        parameters: parameter_table(&seq.params, &con.params, truth),
         sequential: sp,
         concurrent: cp,
         unidentified,
     })
+}
+
+/// The identification channels of a CSV run log (docs/runlog.md): time, positions, pressures.
+pub fn ticks_from_log(log: &RunLog) -> Result<Vec<IdentTick>, IdentifyError> {
+    log.require(&[
+        "time_s", "theta1_rad", "y2_m", "y3_m", "y4_m", "p_c2_pa", "p_c3_pa", "p_c4_pa", "p_r2_pa", "p_r3_pa", "p_r4_pa",
+    ])
+    .map_err(|e| IdentifyError::Log(e.to_string()))?;
+    Ok(log
+        .records
+        .iter()
+        .map(|r| IdentTick {
+            time_s: r.time_s,
+            position: r.sensors.position,
+            cap_pressure_pa: r.sensors.cap_pressure_pa,
+            rod_pressure_pa: r.sensors.rod_pressure_pa,
+        })
+        .collect())
+}
+
+/// Write the identification channels of a run as a CSV run log (the other sensor columns NaN).
+pub fn write_ticks_log(path: &std::path::Path, ticks: &[IdentTick]) -> Result<(), IdentifyError> {
+    let err = |e: henre_runlog::csv::RunLogError| IdentifyError::Log(e.to_string());
+    let mut w = CsvLogWriter::create(path, &[]).map_err(err)?;
+    let mut rec = LogRecord::nan();
+    rec.sensors.valid = henre_shared_types::sensor_bits::POSITION
+        | henre_shared_types::sensor_bits::CAP_PRESSURE
+        | henre_shared_types::sensor_bits::ROD_PRESSURE;
+    for t in ticks {
+        rec.time_s = t.time_s;
+        rec.sensors.position = t.position;
+        rec.sensors.cap_pressure_pa = t.cap_pressure_pa;
+        rec.sensors.rod_pressure_pa = t.rod_pressure_pa;
+        w.write(&rec).map_err(err)?;
+    }
+    w.flush().map_err(err)
 }
 
 /// Agreement of one force source with the reference along and across the motion.
@@ -195,8 +246,10 @@ pub struct AxisAgreement {
 #[derive(Clone, Debug, Serialize)]
 pub struct DigComparison {
     pub sim_seconds: f64,
-    /// Ticks used: bucket in soil and tip speed ≥ `min_speed_m_s`.
+    /// Ticks used: bucket in soil, tip speed ≥ `min_speed_m_s`, load cell not saturated.
     pub samples: usize,
+    /// Ticks left out because a load-cell reading was at the end of its range.
+    pub load_cell_saturated: usize,
     pub min_speed_m_s: f64,
     /// Pressure estimate vs the true wrench of the soil on the bucket.
     pub along_motion: AxisAgreement,
@@ -266,6 +319,9 @@ impl Acc {
     }
 }
 
+/// A load-cell reading this large is taken as saturated (the plant quantises them to ±20 kN).
+pub const LOAD_CELL_SATURATION_N: f64 = 19_900.0;
+
 /// Scripted digging (the plant's dig script as the handle, tip control, position mode) in soil
 /// through planner → supervisor → gate → plant, with the planner's estimator using `params`.
 pub fn compare_while_digging(
@@ -290,6 +346,7 @@ pub fn compare_while_digging(
         (Acc::default(), Acc::default(), Acc::default(), Acc::default(), Acc::default(), Acc::default());
     let mut series = DigSeries::default();
     let mut used = 0usize;
+    let mut saturated = 0usize;
     for k in 0..steps {
         let t = k as f64 * henre_closed_loop::chain::PERIOD_S;
         script.update(t, &soil);
@@ -321,7 +378,12 @@ pub fn compare_while_digging(
         let across = [-along[1], along[0]];
         let est = tr.force_estimate;
         let truth = s.truth.bucket_force;
-        // load cell (the plant's stick-frame readings), bucket weight removed
+        // load cell (the plant's stick-frame readings), bucket weight removed; a reading at the
+        // end of its range (±20 kN in the plant) is saturated and not a reference
+        if s.sensors.load_cell_n.iter().any(|v| v.abs() >= LOAD_CELL_SATURATION_N) {
+            saturated += 1;
+            continue;
+        }
         let Some(cell) = lc.stick_frame_force(&tr.measured_joints, &s.sensors.load_cell_n) else { continue };
         let dot = |f: &[f64], u: [f64; 2]| f[0] * u[0] + f[1] * u[1];
         a_est.add(dot(&est, along), dot(&truth, along));
@@ -347,6 +409,7 @@ pub fn compare_while_digging(
     Ok(DigComparison {
         sim_seconds: steps as f64 * henre_closed_loop::chain::PERIOD_S,
         samples: used,
+        load_cell_saturated: saturated,
         min_speed_m_s,
         along_motion: a_est.done(),
         across_motion: c_est.done(),

@@ -22,10 +22,10 @@ fn identification_recovers_the_plants_gravity_and_friction() {
     // the default plan (535 s simulated, ≈ 5 s): fewer speeds do not separate b_v from b_q
     let plan = IdentPlanConfig::default();
     let run = run_plan(&m, &plant("friction=coulomb_n:0;stribeck_n:0"), &plan, 3).unwrap();
-    let t = fit(&m, &run, WindowSource::Plan, &SegmentConfig::default()).unwrap();
+    let t = fit(&m, &run, WindowSource::Segmented, &SegmentConfig::default()).unwrap();
     let truth = &run.truth;
     for (fit, name) in [(&t.sequential, "sequential"), (&t.concurrent, "concurrent")] {
-        for j in [ArmJoint::Bucket, ArmJoint::Stick] {
+        for j in [ArmJoint::Bucket, ArmJoint::Stick, ArmJoint::Boom] {
             let (a, b) = (fit.joint(j), truth.joint(j));
             let rel = |x: f64, y: f64| (x - y).abs() / y.abs();
             assert!(rel(a.gravity_cos_kgm, b.gravity_cos_kgm) < 0.02, "{name} {j:?} cos: {a:?} vs {b:?}");
@@ -33,13 +33,15 @@ fn identification_recovers_the_plants_gravity_and_friction() {
             // force at the plan's speeds is what must be right
             for v in [-0.08, -0.045, 0.045, 0.08] {
                 let (fa, fb) = (a.friction().force_n(v), b.friction().force_n(v));
-                assert!(rel(fa, fb) < 0.25, "{name} {j:?} F_f({v}) {fa} vs {fb}");
+                // the boom, the most loaded DOF and the last of the sequential chain, to 35 %
+                let tol = if j == ArmJoint::Boom { 0.35 } else { 0.25 };
+                assert!(rel(fa, fb) < tol, "{name} {j:?} F_f({v}) {fa} vs {fb}");
             }
         }
     }
     // the fit explains the data at least as well as the truth (what is left is noise/dynamics)
-    for i in 1..3 {
-        assert!(t.mse_concurrent_n2[i] <= t.mse_truth_n2[i] * 1.01, "{:?} {:?}", t.mse_concurrent_n2, t.mse_truth_n2);
+    for i in 0..3 {
+        assert!(t.mse_concurrent_n2[i] <= t.mse_truth_n2.unwrap()[i] * 1.01, "{:?} {:?}", t.mse_concurrent_n2, t.mse_truth_n2);
     }
 }
 

@@ -1,7 +1,11 @@
 //! `henre identify friction`: bucket-force identification on a simulated plant (thesis Ch. 5).
 //!
 //! `henre identify friction [--plant hifi|reduced] [--seed N] [--effects SPEC] [--windows plan|segmented]
-//! [--speeds LIST] [--poses LIST] [--dig-s S] [--out DIR] [--params-out FILE] [--no-plot] [--json]`
+//! [--speeds LIST] [--poses LIST] [--log FILE | --save-log FILE] [--dig-s S] [--out DIR] [--params-out FILE]
+//! [--no-plot] [--json]`
+//!
+//! `--log FILE` identifies from a recorded CSV run log instead (windows found by segmentation,
+//! no truth column in the tables); `--save-log FILE` writes the plan run's channels as one.
 //!
 //! Runs the identification plan (`henre_force::IdentPlan`: one joint at a time at constant
 //! speed, varied speed and pose) on the plant in process (supervisor → valve-io gate → plant),
@@ -14,9 +18,9 @@
 //! wrench and the load cell along and across the direction of the tip's motion (Fig. 5.7–5.8);
 //! `<out>/estimate.png` shows it.
 //!
-//! `--json` prints one object: `plant`, `seed`, `effects`, `sim_seconds`, `wall_seconds`, `windows`,
+//! `--json` prints one object: `plant`, `seed`, `effects`, `source`, `sim_seconds` (s of data), `wall_seconds`, `windows`,
 //! `window_count`, `samples` `[boom, stick, bucket]`, `mse_sequential_n2`, `mse_concurrent_n2`,
-//! `mse_truth_n2` (each `[boom, stick, bucket]`), `parameters` (rows `{name, key, unit,
+//! `mse_truth_n2` (null for a log) (each `[boom, stick, bucket]`), `parameters` (rows `{name, key, unit,
 //! sequential, concurrent, truth}`, friction in kN units as Table 5.2), `unidentified`,
 //! `params_file`, `dig` (null or `{sim_seconds, samples, min_speed_m_s, along_motion,
 //! across_motion, load_cell_along, load_cell_across, estimate_vs_load_cell_along,
@@ -56,8 +60,9 @@ pub struct FrictionArgs {
     /// `friction=coulomb_n:0;stribeck_n:0` to leave only the Eq. 5.3 friction in the plant.
     #[arg(long, value_name = "SPEC")]
     pub effects: Option<String>,
-    /// Constant-speed windows: `plan` (the plan's) or `segmented` (found in the log).
-    #[arg(long, default_value = "plan")]
+    /// Constant-speed windows: `segmented` (found in the log: where the joint really moves at a
+    /// steady speed) or `plan` (the plan's windows, which include the lag of the closed loop).
+    #[arg(long, default_value = "segmented")]
     pub windows: String,
     /// Sweep speeds (m/s, comma list; default 0.02,0.045,0.08).
     #[arg(long, value_delimiter = ',', value_name = "LIST")]
@@ -71,6 +76,13 @@ pub struct FrictionArgs {
     /// Output directory (default out/identify/friction-<plant>-s<seed>).
     #[arg(long, value_name = "DIR")]
     pub out: Option<PathBuf>,
+    /// Identify from this recorded CSV run log (docs/runlog.md; time, θ1, y2–y4 and the
+    /// cap/rod pressures are needed) instead of running the plan; windows are segmented.
+    #[arg(long, value_name = "FILE")]
+    pub log: Option<PathBuf>,
+    /// Write the identification run's channels as a CSV run log here.
+    #[arg(long = "save-log", value_name = "FILE")]
+    pub save_log: Option<PathBuf>,
     /// Also write the concurrent parameters here.
     #[arg(long = "params-out", value_name = "FILE")]
     pub params_out: Option<PathBuf>,
@@ -116,8 +128,29 @@ fn friction(a: FrictionArgs) -> anyhow::Result<()> {
     let out = a.out.unwrap_or_else(|| PathBuf::from(format!("out/identify/friction-{}-s{}", a.plant, a.seed)));
     std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
 
-    let run = identify::run_plan(&machine, &plant, &plan, a.seed)?;
-    let tables = identify::fit(&machine, &run, windows, &SegmentConfig::default())?;
+    let (tables, sim_seconds, wall_seconds, source) = match &a.log {
+        Some(path) => {
+            let start = std::time::Instant::now();
+            let log = henre_runlog::csv::read_log(path).with_context(|| format!("reading {}", path.display()))?;
+            let ticks = identify::ticks_from_log(&log)?;
+            let seg = SegmentConfig::default();
+            let w = henre_force::segment_windows(&ticks, &seg);
+            if w.is_empty() {
+                bail!("{}: no constant-speed windows of a single arm joint found", path.display());
+            }
+            let t = identify::fit_ticks(&machine, &ticks, &w, WindowSource::Segmented, None, &seg)?;
+            let span = ticks.last().map_or(0.0, |l| l.time_s) - ticks.first().map_or(0.0, |f| f.time_s);
+            (t, span, start.elapsed().as_secs_f64(), format!("log {}", path.display()))
+        }
+        None => {
+            let run = identify::run_plan(&machine, &plant, &plan, a.seed)?;
+            if let Some(p) = &a.save_log {
+                identify::write_ticks_log(p, &run.ticks)?;
+            }
+            let t = identify::fit(&machine, &run, windows, &SegmentConfig::default())?;
+            (t, run.sim_seconds, run.wall_seconds, format!("the {} plant", a.plant))
+        }
+    };
     let params_file = out.join("force_params.toml");
     let text = tables.concurrent.to_toml_string()?;
     std::fs::write(&params_file, &text).with_context(|| format!("writing {}", params_file.display()))?;
@@ -176,8 +209,9 @@ fn friction(a: FrictionArgs) -> anyhow::Result<()> {
             "plant": a.plant,
             "seed": a.seed,
             "effects": a.effects,
-            "sim_seconds": run.sim_seconds,
-            "wall_seconds": run.wall_seconds,
+            "source": source,
+            "sim_seconds": sim_seconds,
+            "wall_seconds": wall_seconds,
             "windows": tables.windows,
             "window_count": tables.window_count,
             "samples": tables.samples,
@@ -194,16 +228,14 @@ fn friction(a: FrictionArgs) -> anyhow::Result<()> {
         return Ok(());
     }
     println!(
-        "identification on the {} plant, seed {}: {:.0} s simulated in {:.1} s, {} windows ({:?}), samples boom/stick/bucket {:?}",
-        a.plant, a.seed, run.sim_seconds, run.wall_seconds, tables.window_count, tables.windows, tables.samples
+        "identification on {source}, seed {}: {:.0} s of data in {:.1} s, {} windows ({:?}), samples boom/stick/bucket {:?}",
+        a.seed, sim_seconds, wall_seconds, tables.window_count, tables.windows, tables.samples
     );
     println!("\nTable 5.1 — MSE of F̂_hydr (N²)");
     println!("{:<8} {:>14} {:>14} {:>14}", "DOF", "sequential", "concurrent", "true params");
     for (i, n) in identify::joint_names().iter().enumerate() {
-        println!(
-            "{:<8} {:>14.4e} {:>14.4e} {:>14.4e}",
-            n, tables.mse_sequential_n2[i], tables.mse_concurrent_n2[i], tables.mse_truth_n2[i]
-        );
+        let t = tables.mse_truth_n2.map_or("—".to_string(), |t| format!("{:.4e}", t[i]));
+        println!("{:<8} {:>14.4e} {:>14.4e} {:>14}", n, tables.mse_sequential_n2[i], tables.mse_concurrent_n2[i], t);
     }
     println!("\nTable 5.2 — parameters");
     println!("{:<30} {:<10} {:>12} {:>12} {:>12}", "parameter", "unit", "sequential", "concurrent", "true");
@@ -217,8 +249,8 @@ fn friction(a: FrictionArgs) -> anyhow::Result<()> {
     println!("\nparameters (concurrent) written to {}", params_file.display());
     if let Some(d) = &dig {
         println!(
-            "\nF̂_e while digging ({:.0} s, {} ticks in soil with |v_tip| ≥ {} m/s), RMS error / RMS reference:",
-            d.sim_seconds, d.samples, d.min_speed_m_s
+            "\nF̂_e while digging ({:.0} s, {} ticks in soil with |v_tip| ≥ {} m/s; {} ticks with a saturated load cell left out):",
+            d.sim_seconds, d.samples, d.min_speed_m_s, d.load_cell_saturated
         );
         let row = |n: &str, x: &identify::AxisAgreement| {
             println!(
