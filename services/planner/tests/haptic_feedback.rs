@@ -313,3 +313,28 @@ fn object_fixture_keeps_the_tip_out_of_the_disc() {
     }
     assert!(touched);
 }
+
+#[test]
+fn rate_mode_is_shaped_too() {
+    // resolved rate mode: v_dc = v_h mapped (no position term); the same β scales it
+    let m = Machine::jd47();
+    let q = joints_at(&m, 1.9, 0.4, PHI);
+    let f = frame_with_wrench(&m, &q, [0.0, -500.0, 0.0], 1);
+    let run = |c: ShapingController| {
+        let mut p = Planner::new(&PlannerConfig::default(), &m).unwrap();
+        let mut h = command([0.0; 4], [0.0, 0.0, -0.1, 0.0], true, 1);
+        h.mode = henre_shared_types::MotionMode::Rate as u32;
+        h.controller = c as u32;
+        let (cmd, fb) = p.step(&f, &h);
+        (cmd.velocity, fb.beta)
+    };
+    let (v_off, b_off) = run(ShapingController::Off);
+    let (v_half, b_half) = run(ShapingController::Half);
+    assert_eq!(b_off, [1.0, 1.0]);
+    // β = 1 − 500 / (2500 √(0.1 / 0.5)) ≈ 0.553
+    let want = 1.0 - 500.0 / (2500.0 * (0.1f64 / 0.5).sqrt());
+    assert!((b_half[0] - want).abs() < 1e-6, "{b_half:?} vs {want}");
+    for i in 1..3 {
+        assert!((v_half[i] - want * v_off[i]).abs() < 1e-9, "{v_half:?} {v_off:?}");
+    }
+}
