@@ -45,7 +45,7 @@ pub struct SimArgs {
 #[derive(clap::Subcommand)]
 pub enum SimWhat {
     /// Run a scenario or an input file through the plant, write the log and the plot.
-    Run(RunArgs),
+    Run(Box<RunArgs>),
     /// List the open-loop scenarios.
     Scenarios(ListArgs),
     /// List the effects with their parameters and defaults.
@@ -130,7 +130,7 @@ pub struct ConvergenceArgs {
 
 pub fn run(args: SimArgs) -> anyhow::Result<()> {
     match args.what {
-        SimWhat::Run(a) => run_sim(a),
+        SimWhat::Run(a) => run_sim(*a),
         SimWhat::Scenarios(a) => list_scenarios(a),
         SimWhat::Effects(a) => list_effects(a),
         SimWhat::Convergence(a) => convergence(a),
