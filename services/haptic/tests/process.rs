@@ -125,3 +125,62 @@ fn an_unavailable_backend_is_a_configuration_error() {
     assert!(String::from_utf8_lossy(&out.stderr).contains("--skill"));
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn exit_when_done_stops_after_the_scripted_path() {
+    let prefix = format!("hapt_done_{}_", std::process::id());
+    let dir = tmpdir("done");
+    let file = deployment(&dir, &prefix);
+    let child = Command::new(env!("CARGO_BIN_EXE_henre-haptic"))
+        .args([
+            "--deployment",
+            file.to_str().unwrap(),
+            "--device",
+            "scripted",
+            "--path",
+            "arc",
+            "--lead-in",
+            "0.1",
+            "--exit-when-done",
+        ])
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    let mut child = Kill(child);
+    let ipc = Ipc::new(&prefix, "haptic-done-probe", None).unwrap();
+    let mut clock = ipc.output::<SensorFrame>(topic::SENSOR_FRAME, ServiceId::ValveIo).unwrap();
+    let mut planner = ipc.output::<HapticFeedback>(topic::HAPTIC_FEEDBACK, ServiceId::Planner).unwrap();
+    let mut commands = ipc.input::<HapticCommand>(topic::HAPTIC_COMMAND, 0).unwrap();
+    let mut last_tick = 0;
+    let start = Instant::now();
+    let mut k = 1u64;
+    let status = loop {
+        if let Some(st) = child.0.try_wait().unwrap() {
+            break st;
+        }
+        assert!(start.elapsed() < Duration::from_secs(60), "still running at tick {k}");
+        commands.poll().unwrap();
+        if let Some(c) = commands.newest()
+            && c.header.tick > last_tick
+        {
+            last_tick = c.header.tick;
+            // the planner answers every command (the haptic awaits it in lockstep, lag 1)
+            let mut fb = HapticFeedback { bucket_pose: c.task_position, beta: [1.0; 2], ..Default::default() };
+            planner.publish(&mut fb, &Tick::lockstep(last_tick, PERIOD_NS), 0).unwrap();
+        }
+        if last_tick + 1 >= k {
+            // the previous tick is answered (or this is the first): announce the next one
+            clock.publish(&mut SensorFrame::default(), &Tick::lockstep(k, PERIOD_NS), 0).unwrap();
+            k += 1;
+        } else {
+            clock.update_connections();
+            planner.update_connections();
+            std::thread::sleep(Duration::from_micros(200));
+        }
+    };
+    assert!(status.success(), "{status}");
+    // the arc lasts 0.1 + 5 s: the process stops on the cycle that reaches it
+    assert!((5100..=5105).contains(&last_tick), "last command at tick {last_tick}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
