@@ -163,6 +163,20 @@ impl Trace {
         }
     }
 
+    /// Compares only channels of the given kinds (the others are treated as not measured).
+    pub fn restrict(&mut self, kinds: &[ChannelKind]) {
+        let mut dropped = Vec::new();
+        for c in 0..N_CHANNELS {
+            if self.measured[c] && !kinds.contains(&channel_kind(c)) {
+                self.measured[c] = false;
+                dropped.push(CHANNEL_NAMES[c]);
+            }
+        }
+        if !dropped.is_empty() {
+            self.notes.push(format!("restricted by the user: not compared {}", dropped.join(", ")));
+        }
+    }
+
     /// Normalisation scale per channel: the measured standard deviation, at least
     /// [`scale_floor`].
     pub fn scales(&self) -> [f64; N_CHANNELS] {

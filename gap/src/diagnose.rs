@@ -469,12 +469,13 @@ pub fn localise(
     }
     let ch_share = ch_e / kind_total.max(1e-300);
     let statement = format!(
-        "{:.0} % of the {} residual is on {} ({:.0} % of it {})",
+        "{:.0} % of the {} residual is on {} {} ({:.0} % is on {} in all regimes)",
         100.0 * share,
         kind.name(),
         CHANNEL_NAMES[ch].replace('_', " "),
+        rg.words(),
         100.0 * ch_share,
-        rg.words()
+        CHANNEL_NAMES[ch].replace('_', " "),
     );
     let loc = Location {
         channel: CHANNEL_NAMES[ch].to_string(),

@@ -1,7 +1,8 @@
 //! `henre gap …` — sim-to-real gap diagnosis (issue 8, DESIGN §4, docs/gap.md):
 //!
 //! - `henre gap diagnose --real LOG [--holdout LOG] [--sim reduced|hifi] [--sim-effects SPEC]
-//!   [--candidates a,b,…] [--window S] [--time-offset auto|S] [--out DIR] [--json]` — LOG is a
+//!   [--candidates a,b,…] [--channels KINDS] [--window S] [--time-offset auto|S] [--max-effects N]
+//!   [--out DIR] [--json]` — LOG is a
 //!   CSV run log (docs/runlog.md) or an MCAP recording. `--json` prints exactly one object
 //!   (stable contract, scripts depend on it): `location` {`channel`, `regime`, `share`},
 //!   `effects` [{`name`, `params`, `heldout_shrink`}], `verdict` (`explained`|`unexplained`),
@@ -61,6 +62,9 @@ pub struct DiagnoseArgs {
     /// Command → measurement offset: `auto` or seconds.
     #[arg(long, default_value = "auto")]
     pub time_offset: String,
+    /// Compare only these channel kinds (comma separated: position, velocity, pressure, flow).
+    #[arg(long, value_name = "KINDS")]
+    pub channels: Option<String>,
     /// Most effects to add.
     #[arg(long, default_value_t = 3)]
     pub max_effects: usize,
@@ -154,8 +158,26 @@ fn options(a: &DiagnoseArgs) -> anyhow::Result<DiagnoseOptions> {
 fn run_diagnose(a: DiagnoseArgs) -> anyhow::Result<()> {
     let m = machine(&a.machine)?;
     let opts = options(&a)?;
-    let real = load(&a.real, &m)?;
-    let hold = a.holdout.as_ref().map(|p| load(p, &m)).transpose()?;
+    let mut real = load(&a.real, &m)?;
+    let mut hold = a.holdout.as_ref().map(|p| load(p, &m)).transpose()?;
+    if let Some(list) = &a.channels {
+        use henre_gap::data::ChannelKind;
+        let kinds: Vec<ChannelKind> = list
+            .split(',')
+            .map(str::trim)
+            .map(|k| match k {
+                "position" => Ok(ChannelKind::Position),
+                "velocity" => Ok(ChannelKind::Velocity),
+                "pressure" => Ok(ChannelKind::Pressure),
+                "flow" => Ok(ChannelKind::Flow),
+                other => bail!("--channels: unknown kind `{other}` (position, velocity, pressure, flow)"),
+            })
+            .collect::<anyhow::Result<_>>()?;
+        real.restrict(&kinds);
+        if let Some(h) = hold.as_mut() {
+            h.restrict(&kinds);
+        }
+    }
     let rn = a.real.display().to_string();
     let hn = a.holdout.as_ref().map(|p| p.display().to_string());
     let data = Data::new(real, hold, opts.train_fraction, &rn, hn.as_deref());
