@@ -338,3 +338,26 @@ fn rate_mode_is_shaped_too() {
         assert!((v_half[i] - want * v_off[i]).abs() < 1e-9, "{v_half:?} {v_off:?}");
     }
 }
+
+#[test]
+fn load_cell_source_uses_the_load_cell_when_valid_else_the_estimate() {
+    use henre_planner::ForceSource;
+    let m = Machine::jd47();
+    let q = joints_at(&m, 1.9, 0.4, PHI);
+    let mut f = frame_with_wrench(&m, &q, [300.0, -1500.0, 80.0], 1);
+    f.load_cell_n = [4000.0, -2500.0, 1200.0];
+    let cfg = PlannerConfig {
+        shaping: ShapingConfig { force_source: ForceSource::LoadCell, ..ShapingConfig::default() },
+        ..PlannerConfig::default()
+    };
+    let x = [0.0, 1.9, 0.4, PHI];
+    let mut p = Planner::new(&cfg, &m).unwrap();
+    let (_, fb) = p.step(&f, &command(x, [0.0; 4], true, 1));
+    let cell = henre_force::LoadCell::new(&m).stick_frame_force(&p.trace().measured_joints, &f.load_cell_n).unwrap();
+    assert_eq!(fb.bucket_force, [cell[0], cell[1], p.trace().force_estimate[2]]);
+    assert_eq!(p.trace().shaping_force, fb.bucket_force);
+    // the frame does not flag the load cell: the pressure estimate
+    f.valid &= !henre_shared_types::sensor_bits::LOAD_CELL;
+    let (_, fb) = p.step(&f, &command(x, [0.0; 4], true, 2));
+    assert_eq!(fb.bucket_force, p.trace().force_estimate);
+}
