@@ -125,7 +125,11 @@ pub fn find_executables(names: &[&str]) -> Result<Vec<PathBuf>, LaunchError> {
             for p in &pkgs {
                 cmd.arg("-p").arg(p);
             }
-            tracing::debug!(packages = ?pkgs, "building service executables");
+            tracing::info!(
+                packages = ?pkgs,
+                "checking/building the service executables (`cargo build{} --bins`; the first time takes a few minutes)",
+                if current_profile() == "release" { " --release" } else { "" }
+            );
             let out = cmd.stdin(Stdio::null()).output().map_err(|e| LaunchError::Build {
                 cargo: cargo.to_string_lossy().into(),
                 name: pkgs.join(", "),
