@@ -6,6 +6,7 @@
 //! - [`config`]: [`HapticConfig`], the `[haptic]` section of the deployment file.
 //! - [`device`]: the [`HapticDevice`] trait, [`DeviceSample`] / [`DeviceDisplay`], the scripted
 //!   backend.
+//! - [`gamepad`]: a gamepad (Linux joystick device) in resolved rate mode.
 //! - [`paths`]: the scripted task-space paths Elbow, Arc (SPEC §4) and a dig cycle.
 //! - [`mapping`]: device workspace → task space: velocity scale, offsets, rate mode, re-homing.
 //! - [`interface`]: [`HapticInterface`], the 1 kHz component: device sample → [`HapticCommand`],
@@ -23,6 +24,7 @@
 
 pub mod config;
 pub mod device;
+pub mod gamepad;
 pub mod interface;
 pub mod mapping;
 pub mod operator;

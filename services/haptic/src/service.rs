@@ -6,13 +6,14 @@
 //! --device scripted --path elbow|arc|dig [--lead-in S] [--cycles N]
 //! --device operator [--seed N] [--skill X] [--aggressiveness X] [--cycles N]
 //! --device udp --bind ADDR --peer ADDR
+//! --device gamepad [--js /dev/input/js0]          (resolved rate mode; no force display)
 //! --controller off|half|full   --mode position|rate   --point wrist|tip
 //! --swing-rate   --feedforward   --passivity on|off   --summary-out FILE
 //! ```
 //!
 //! Without `--device` the backend comes from `[haptic.device]`; `backend = "none"` there and no
 //! `--device` is an error naming both ways to choose one. A backend this build cannot provide
-//! (e.g. `--device phantom`, `gamepad`) is an error listing the available ones.
+//! (e.g. `--device phantom`) is an error listing the available ones.
 
 use std::net::SocketAddr;
 
@@ -57,7 +58,16 @@ pub struct ScriptedChoice {
 pub enum DeviceChoice {
     Scripted(ScriptedChoice),
     Operator(OperatorConfig),
-    Udp { bind: SocketAddr, peer: SocketAddr, timeout_s: f64, max_latency_s: f64 },
+    Udp {
+        bind: SocketAddr,
+        peer: SocketAddr,
+        timeout_s: f64,
+        max_latency_s: f64,
+    },
+    /// A Linux joystick device, in rate mode.
+    Gamepad {
+        path: std::path::PathBuf,
+    },
 }
 
 /// Parsed service options.
@@ -96,6 +106,8 @@ impl ServiceOptions {
         let (mut seed, mut skill, mut aggr) = (None::<u64>, None, None);
         let (mut bind, mut peer) = (None::<SocketAddr>, None::<SocketAddr>);
         let mut summary_out = None;
+        let mut js = None;
+        let mut mode_given = false;
         let mut it = args.iter();
         while let Some(a) = it.next() {
             match a.as_str() {
@@ -156,6 +168,7 @@ impl ServiceOptions {
                     };
                 }
                 "--mode" => {
+                    mode_given = true;
                     let v = value(&mut it, "--mode")?;
                     cfg.mode = match v.as_str() {
                         "position" => ModeName::Position,
@@ -200,6 +213,7 @@ impl ServiceOptions {
                 "--swing-rate" => cfg.swing_rate = true,
                 "--feedforward" => cfg.force_feedforward = true,
                 "--summary-out" => summary_out = Some(value(&mut it, "--summary-out")?.clone()),
+                "--js" => js = Some(std::path::PathBuf::from(value(&mut it, "--js")?)),
                 other => return Err(OptionError::Unknown(other.to_string())),
             }
         }
@@ -239,6 +253,18 @@ impl ServiceOptions {
                 let bind = bind.or(b0).ok_or(OptionError::Missing("--device udp: --bind"))?;
                 let peer = peer.or(p0).ok_or(OptionError::Missing("--device udp: --peer"))?;
                 DeviceChoice::Udp { bind, peer, timeout_s: t, max_latency_s: l }
+            }
+            Some("gamepad") => {
+                // a gamepad is a rate device: position mode would make the stick's centre the bucket
+                if mode_given && cfg.mode != ModeName::Rate {
+                    return Err(OptionError::Bad {
+                        option: "--mode",
+                        value: "position".into(),
+                        reason: "a gamepad drives in rate mode only",
+                    });
+                }
+                cfg.mode = ModeName::Rate;
+                DeviceChoice::Gamepad { path: js.unwrap_or_else(|| "/dev/input/js0".into()) }
             }
             Some(other) => return Err(OptionError::Unavailable(other.to_string())),
             None => match &cfg.device {
@@ -285,6 +311,7 @@ pub enum Backend {
     Scripted(ScriptedDevice, Box<ScriptedPath>),
     Operator(Box<SimulatedOperator>),
     Udp(Box<UdpDevice>),
+    Gamepad(Box<crate::gamepad::GamepadDevice>),
 }
 
 impl Backend {
@@ -316,6 +343,10 @@ impl Backend {
                     UdpDevice::new(&cfg).map_err(|e| OptionError::Config(format!("cannot bind UDP {bind}: {e}")))?,
                 ))
             }
+            DeviceChoice::Gamepad { path } => Backend::Gamepad(Box::new(
+                crate::gamepad::GamepadDevice::open(path, crate::gamepad::GamepadLayout::default())
+                    .map_err(|e| OptionError::Config(format!("cannot open the gamepad {}: {e}", path.display())))?,
+            )),
         })
     }
 
@@ -363,6 +394,11 @@ impl Backend {
                     "transitions": o.transitions().iter().map(|(t, p)| serde_json::json!([t, format!("{p:?}")])).collect::<Vec<_>>(),
                 })
             }
+            Backend::Gamepad(g) => serde_json::json!({
+                "backend": "gamepad",
+                "ignored_events": g.state().ignored,
+                "read_errors": g.read_errors,
+            }),
             Backend::Udp(u) => {
                 let c = u.counters();
                 serde_json::json!({
@@ -390,6 +426,7 @@ impl HapticDevice for Backend {
             Backend::Scripted(d, _) => d.read(t_s),
             Backend::Operator(d) => d.read(t_s),
             Backend::Udp(d) => d.read(t_s),
+            Backend::Gamepad(d) => d.read(t_s),
         }
     }
     #[inline]
@@ -398,6 +435,7 @@ impl HapticDevice for Backend {
             Backend::Scripted(d, _) => d.display(display, t_s),
             Backend::Operator(d) => d.display(display, t_s),
             Backend::Udp(d) => d.display(display, t_s),
+            Backend::Gamepad(d) => d.display(display, t_s),
         }
     }
     fn name(&self) -> &'static str {
@@ -405,6 +443,7 @@ impl HapticDevice for Backend {
             Backend::Scripted(d, _) => d.name(),
             Backend::Operator(d) => d.name(),
             Backend::Udp(d) => d.name(),
+            Backend::Gamepad(d) => d.name(),
         }
     }
 }
@@ -442,6 +481,12 @@ mod tests {
         let e = |s: &str| ServiceOptions::parse(&args(s), &base).unwrap_err().to_string();
         assert!(e("").contains("no device"));
         assert!(e("--device phantom").contains("not available"));
+        assert!(e("--device gamepad --mode position").contains("rate mode only"));
+        assert!(ServiceOptions::parse(&args("--device gamepad --js /nonexistent/js9"), &base).is_ok());
+        let o = ServiceOptions::parse(&args("--device gamepad --js /nonexistent/js9"), &base).unwrap();
+        assert_eq!(o.config.mode, ModeName::Rate);
+        let err = Backend::open(&o.device, &o.config).err().unwrap().to_string();
+        assert!(err.contains("/nonexistent/js9"), "{err}");
         assert!(e("--device scripted").contains("--path"));
         assert!(e("--device scripted --path circle").contains("elbow, arc or dig"));
         assert!(e("--device operator --skill 1.5").contains("--skill"));

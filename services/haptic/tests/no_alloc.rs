@@ -150,4 +150,28 @@ fn scripted_and_udp_paths_never_allocate() {
         }
     });
     assert_eq!(n, 0, "udp device: {n} allocations");
+
+    // the gamepad backend on a file of joystick events
+    let path = std::env::temp_dir().join(format!("henre-js-noalloc-{}", std::process::id()));
+    let ev = |value: i16, kind: u8, number: u8| {
+        let mut e = [0u8; 8];
+        e[4..6].copy_from_slice(&value.to_le_bytes());
+        e[6] = kind;
+        e[7] = number;
+        e
+    };
+    let bytes: Vec<u8> = (0..64).flat_map(|i| ev(i * 100, if i % 2 == 0 { 2 } else { 1 }, (i % 6) as u8)).collect();
+    std::fs::write(&path, &bytes).unwrap();
+    let mut pad = henre_haptic::gamepad::GamepadDevice::open(&path, Default::default()).unwrap();
+    let mut iface = HapticInterface::new(&HapticConfig { mode: ModeName::Rate, ..Default::default() }).unwrap();
+    let n = allocations_during(|| {
+        for k in 0..100 {
+            let t = k as f64 * 1e-3;
+            let s = pad.read(t);
+            let out = iface.step(&s, t);
+            pad.display(&out.display, t);
+        }
+    });
+    assert_eq!(n, 0, "gamepad: {n} allocations");
+    let _ = std::fs::remove_file(&path);
 }

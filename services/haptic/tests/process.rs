@@ -112,7 +112,7 @@ fn an_unavailable_backend_is_a_configuration_error() {
     let dir = tmpdir("bad");
     let file = deployment(&dir, &prefix);
     let out = Command::new(env!("CARGO_BIN_EXE_henre-haptic"))
-        .args(["--deployment", file.to_str().unwrap(), "--device", "gamepad"])
+        .args(["--deployment", file.to_str().unwrap(), "--device", "phantom"])
         .output()
         .unwrap();
     assert_eq!(out.status.code(), Some(78));
