@@ -9,7 +9,7 @@
 //! Options (after `--deployment FILE [--prefix P] [--clock C]`), over the `[haptic]` section:
 //! `--device scripted --path elbow|arc|dig [--lead-in S] [--cycles N]`,
 //! `--device operator [--seed N] [--skill X] [--aggressiveness X] [--cycles N]`,
-//! `--device udp --bind ADDR --peer ADDR`, `--controller off|half|full`, `--mode position|rate`,
+//! `--device udp --bind ADDR --peer ADDR`, `--device gamepad [--js PATH]` (rate mode), `--controller off|half|full`, `--mode position|rate`,
 //! `--point wrist|tip`, `--swing-rate`, `--feedforward`, `--passivity on|off`,
 //! With the simulated operator in a deployment that runs the sim-plant, the operator sees the
 //! true bucket (`PlantTruth`, lag 1) as on the simulator's display, and its fill.
