@@ -76,10 +76,15 @@ fn main() -> anyhow::Result<()> {
     cycle.set_state(ServiceState::Syncing);
     rt.ready();
     let mut k0 = None;
+    let mut last_feedback = (0u64, u32::MAX);
     while let Some(tick) = cycle.next(&mut [&mut clock, &mut feedback, &mut truth])? {
         let k_first = *k0.get_or_insert(tick.k);
         let t_s = (tick.k - k_first) as f64 * period_s;
-        if let Some(fb) = feedback.get(&tick) {
+        // offer each feedback sample once: a planner that stopped publishing must look stale
+        if let Some(fb) = feedback.get(&tick)
+            && (fb.header.seq, fb.header.source) != last_feedback
+        {
+            last_feedback = (fb.header.seq, fb.header.source);
             iface.offer_feedback(fb, t_s);
         }
         let sample = backend.read(t_s);
