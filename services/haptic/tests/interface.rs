@@ -222,3 +222,60 @@ fn controller_is_selectable_at_run_time() {
     h.set_passivity(true);
     assert!(h.step(&handle([0.0; 4], true), 0.002).command.flags & haptic_flags::PASSIVITY != 0);
 }
+
+mod mapping_laws {
+    use henre_haptic::mapping::{DeviceAxis, Mapping, MappingConfig};
+    use proptest::prelude::*;
+
+    fn axes() -> impl Strategy<Value = [DeviceAxis; 3]> {
+        use DeviceAxis::*;
+        let all = [[PlusX, MinusZ, PlusY], [MinusX, PlusZ, MinusY], [PlusY, PlusX, PlusZ], [MinusZ, MinusY, PlusX]];
+        (0..all.len()).prop_map(move |i| all[i])
+    }
+
+    proptest! {
+        /// Position mode and its inverse, velocities and forces are consistent for any axes,
+        /// scales and origins (and re-homing maps the handle exactly to the given pose).
+        #[test]
+        fn mapping_round_trips(
+            ax in axes(),
+            s_v in 1.0f64..50.0,
+            s_f in 100.0f64..1e5,
+            home in prop::array::uniform4(-2.0f64..2.0),
+            dev in prop::array::uniform4(-0.1f64..0.1),
+            d in prop::array::uniform4(-0.05f64..0.05),
+        ) {
+            let cfg = MappingConfig { axes: ax, velocity_scale: s_v, force_scale: s_f, ..MappingConfig::default() };
+            let mut m = Mapping::new(&cfg);
+            m.rehome(&dev, &home);
+            let x = m.task_from_device(&dev);
+            for i in 0..4 {
+                prop_assert!((x[i] - home[i]).abs() < 1e-12);
+            }
+            let moved = [dev[0] + d[0], dev[1] + d[1], dev[2] + d[2], dev[3] + d[3]];
+            let back = m.device_from_task(&m.task_from_device(&moved));
+            for i in 0..4 {
+                prop_assert!((back[i] - moved[i]).abs() < 1e-12);
+            }
+            // a velocity maps like a displacement, r and z by s_v
+            let v = m.task_velocity(&d);
+            let x2 = m.task_from_device(&moved);
+            for i in 0..4 {
+                prop_assert!((v[i] - (x2[i] - x[i])).abs() < 1e-9);
+            }
+            let dv = m.device_velocity(&v);
+            for i in 0..4 {
+                prop_assert!((dv[i] - d[i]).abs() < 1e-12);
+            }
+            // forces: divided by s_f, and back
+            let f = [d[0] * 1e5, d[1] * 1e5, d[2] * 1e5, 0.0];
+            let fd = m.device_force(&f);
+            let tf = m.task_force(&fd);
+            for i in 0..3 {
+                prop_assert!((tf[i] - f[i]).abs() < 1e-6);
+            }
+            let mag = |a: &[f64]| a.iter().map(|x| x * x).sum::<f64>().sqrt();
+            prop_assert!((mag(&fd) - mag(&f[..3]) / s_f).abs() < 1e-9);
+        }
+    }
+}
