@@ -5,7 +5,7 @@
 # Usage: deploy/verify-units.sh [BIN_DIR]   (default: target/debug; run `cargo build --bins` first)
 set -euo pipefail
 root=$(cd "$(dirname "$0")/.." && pwd)
-bin=${1:-$root/target/debug}
+bin=$(cd "${1:-$root/target/debug}" && pwd)
 tmp=$(mktemp -d)
 trap 'rm -rf "$tmp"' EXIT
 for f in "$root"/deploy/systemd/*.service "$root"/deploy/systemd/*.target; do
