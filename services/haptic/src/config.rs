@@ -260,6 +260,14 @@ mod tests {
         assert_eq!(HapticConfig::from_toml_str(&text).unwrap(), c);
     }
 
+    /// `cargo test -p henre-haptic --lib print_default_config -- --ignored --nocapture`: the
+    /// defaults as a `[haptic]` section (docs/haptic.md).
+    #[test]
+    #[ignore]
+    fn print_default_config() {
+        println!("{}", HapticConfig::default().to_toml_string().unwrap());
+    }
+
     #[test]
     fn errors_name_the_field() {
         let e = HapticConfig::from_toml_str("[display]\nforce_limit_n = -1.0\n").unwrap_err().to_string();
