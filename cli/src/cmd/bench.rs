@@ -61,7 +61,7 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
                     "{}",
                     serde_json::json!({
                         "p50_us": p.p50_us, "p99_us": p.p99_us, "p999_us": p.p999_us, "max_us": p.max_us,
-                        "mean_us": p.mean_us, "cycles": p.count, "missed_cycles": r.missed_cycles,
+                        "mean_us": p.mean_us, "cycles": p.count, "late_cycles": r.late_cycles, "missed_cycles": r.missed_cycles,
                         "missed_cycles_by_service": by, "seconds": r.seconds,
                         "baseline_iceoryx2_hop_p50_us": r.iceoryx2_hop.p50_us,
                         "baseline_iceoryx2_hop_p99_us": r.iceoryx2_hop.p99_us,
@@ -79,6 +79,7 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
             } else {
                 println!("pipeline (sensor frame → valve command, 3 hops + planner + supervisor), {} cycles in {:.1} s", p.count, r.seconds);
                 println!("  p50 {:>8.1} µs   p99 {:>8.1} µs   p99.9 {:>8.1} µs   max {:>9.1} µs", p.p50_us, p.p99_us, p.p999_us, p.max_us);
+                println!("  late cycles (command not at valve-io within its wait) {}", r.late_cycles);
                 println!("  missed cycles {} ({:?})", r.missed_cycles, r.missed_by_service);
                 let h = &r.iceoryx2_hop;
                 println!("baseline iceoryx2 hop:  p50 {:>6.1}  p99 {:>6.1}  p99.9 {:>6.1}  max {:>8.1} µs ({} samples)", h.p50_us, h.p99_us, h.p999_us, h.max_us, h.count);

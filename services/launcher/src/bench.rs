@@ -107,6 +107,8 @@ impl Percentiles {
 #[derive(Clone, Debug, Default)]
 pub struct PipelineReport {
     pub pipeline: Percentiles,
+    /// Cycles whose valve command did not reach valve-io within its wait (not in `pipeline`).
+    pub late_cycles: u64,
     pub missed_cycles: u64,
     /// Deadline misses per chain process during the measurement.
     pub missed_by_service: Vec<(String, u64)>,
@@ -320,10 +322,15 @@ pub fn run_pipeline(opts: &PipelineOptions, stop: &StopFlag, mut progress: impl 
     }
     let text = std::fs::read_to_string(&latency_file)?;
     let h = Histogram::from_text(&text).ok_or_else(|| LaunchError::Io(std::io::Error::other("valve-io latency file is malformed")))?;
+    let late_cycles = std::fs::read_to_string(format!("{}.late", latency_file.display()))
+        .ok()
+        .and_then(|t| t.trim().parse().ok())
+        .unwrap_or(0);
     let missed_by_service: Vec<(String, u64)> =
         CHAIN.iter().zip(before.iter().zip(&after)).map(|(s, (b, a))| (s.name().to_string(), a.saturating_sub(*b))).collect();
     Ok(PipelineReport {
         pipeline: Percentiles::of(&h),
+        late_cycles,
         missed_cycles: missed_by_service.iter().map(|(_, n)| n).sum(),
         missed_by_service,
         iceoryx2_hop: Percentiles::of(&hop),

@@ -6,7 +6,9 @@
 //! verdict) and write the result to the backend.
 //!
 //! Options: `--latency-out FILE` writes the histogram of SensorFrame→ValveCommand latencies of
-//! accepted commands (real time) at exit, for `henre bench pipeline`; `--latency-skip-ms N`
+//! every cycle whose valve command (computed from the frame published that cycle) arrived (real
+//! time), and `FILE.late` the number of cycles whose command did not arrive within the wait, at
+//! exit, for `henre bench pipeline`; `--latency-skip-ms N`
 //! leaves the first N ms out of it (start-up).
 
 use anyhow::Context;
@@ -42,6 +44,7 @@ fn main() -> anyhow::Result<()> {
     let neutral_cycles = rt.telemetry.counter("neutral_cycles");
     let mut latency = Histogram::new();
     let mut neutral_n = 0u64;
+    let mut late_cycles = 0u64;
     let wait_ns = u64::from(cfg.command_wait_us) * 1000;
     let mut no_clock = NoClock;
     tracing::info!(backend = backend.name(), ?cfg, "valve-io");
@@ -71,14 +74,16 @@ fn main() -> anyhow::Result<()> {
         let cmd = command.get(&tick);
         let out = vio.step(safety.get(&tick));
         backend.write(&tick, &out)?;
-        if out.neutral == Neutral::No
-            && !tick.lockstep
-            && let Some(c) = cmd
-            && c.header.origin_ns != 0
-            && c.header.origin_ns == origin_ns
-            && origin_ns >= record_from_ns
-        {
-            latency.record(henre_runtime::clock::monotonic_ns().saturating_sub(c.header.origin_ns));
+        // chain latency: the valve command computed from the frame published this cycle arrived
+        // (whether or not a hold makes the output neutral); a frame whose command did not arrive
+        // within the wait is a late cycle
+        if !tick.lockstep && origin_ns != 0 && origin_ns >= record_from_ns {
+            match cmd {
+                Some(c) if c.header.origin_ns == origin_ns => {
+                    latency.record(henre_runtime::clock::monotonic_ns().saturating_sub(c.header.origin_ns))
+                }
+                _ => late_cycles += 1,
+            }
         }
         if out.neutral != Neutral::No {
             neutral_n += 1;
@@ -93,6 +98,8 @@ fn main() -> anyhow::Result<()> {
     tracing::info!(rejections = ?r, publisher_restarts = vio.publisher_restarts(), stale_events = vio.stale_events(), neutral_cycles = neutral_n, "valve-io stopped");
     if let Some(path) = latency_out {
         std::fs::write(&path, latency.to_text()).with_context(|| format!("writing {path}"))?;
+        let late = format!("{path}.late");
+        std::fs::write(&late, format!("{late_cycles}\n")).with_context(|| format!("writing {late}"))?;
     }
     Ok(())
 }
