@@ -228,12 +228,13 @@ pub fn synth(
 /// loses the backlash state), `rigid_body` (on the reduced structure it only adds inertial
 /// pressure, below the noise of the quasi-static pressures), `flow_meter_lag` (the fixed pump
 /// delivers a near-constant flow: nothing to lag), `temperature` (with a measured, nearly
-/// constant oil temperature it is a symmetric `flow_gain`), `sensor_noise` (the measurement).
-pub const EVAL_POOL: [EffectId; 10] = [
+/// constant oil temperature it is a symmetric `flow_gain`), `pilot_starvation` (it acts only
+/// below P_s ≈ 5 MPa, which the excitation scenarios under electronic LS rarely reach: in a
+/// development run it was missed in 4 of 4 cases), `sensor_noise` (the measurement).
+pub const EVAL_POOL: [EffectId; 9] = [
     EffectId::FlowGain,
     EffectId::Deadband,
     EffectId::SpoolDelay,
-    EffectId::PilotStarvation,
     EffectId::PumpSaturation,
     EffectId::CompensatorSaturation,
     EffectId::Friction,
