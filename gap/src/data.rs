@@ -17,8 +17,8 @@ use henre_shared_types::{PlantInputs, SensorFrame, sensor_bits, valve_limits};
 use crate::GapError;
 
 /// Measured channels compared by the diagnosis, `[θ1, y2, y3, y4]` then their rates, the work
-/// ports, P_s and the pump flow.
-pub const N_CHANNELS: usize = 18;
+/// ports, P_s, the pump flow and the four main-spool positions (PVES LVDT).
+pub const N_CHANNELS: usize = 22;
 
 /// Kind of a channel (the location is stated within one kind).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, serde::Serialize)]
@@ -28,6 +28,7 @@ pub enum ChannelKind {
     Velocity,
     Pressure,
     Flow,
+    Spool,
 }
 
 impl ChannelKind {
@@ -37,6 +38,7 @@ impl ChannelKind {
             Self::Velocity => "velocity",
             Self::Pressure => "pressure",
             Self::Flow => "flow",
+            Self::Spool => "spool",
         }
     }
 }
@@ -61,6 +63,10 @@ pub const CHANNEL_NAMES: [&str; N_CHANNELS] = [
     "bucket_p_rod",
     "p_s",
     "pump_flow",
+    "swing_spool",
+    "boom_spool",
+    "stick_spool",
+    "bucket_spool",
 ];
 
 /// Kind of channel `c`.
@@ -69,7 +75,8 @@ pub fn channel_kind(c: usize) -> ChannelKind {
         0..=3 => ChannelKind::Position,
         4..=7 => ChannelKind::Velocity,
         8..=16 => ChannelKind::Pressure,
-        _ => ChannelKind::Flow,
+        17 => ChannelKind::Flow,
+        _ => ChannelKind::Spool,
     }
 }
 
@@ -77,18 +84,20 @@ pub fn channel_kind(c: usize) -> ChannelKind {
 pub fn channel_actuator(c: usize) -> Option<usize> {
     match c {
         0..=15 => Some(c % 4),
+        18..=21 => Some(c - 18),
         _ => None,
     }
 }
 
 /// Lower bound of each channel's normalisation scale (SI): 2 mm / 2 mrad, 5 mm/s / 5 mrad/s,
-/// 0.3 MPa, 2 L/min.
+/// 0.3 MPa, 2 L/min, 0.2 mm of spool.
 pub fn scale_floor(c: usize) -> f64 {
     match channel_kind(c) {
         ChannelKind::Position => 2.0e-3,
         ChannelKind::Velocity => 5.0e-3,
         ChannelKind::Pressure => 0.3e6,
         ChannelKind::Flow => 2.0 / 60_000.0,
+        ChannelKind::Spool => 0.2e-3,
     }
 }
 
@@ -205,7 +214,8 @@ pub fn channel_value(f: &SensorFrame, rates: &[f64; 4], c: usize) -> f64 {
         8..=11 => f.cap_pressure_pa[c - 8],
         12..=15 => f.rod_pressure_pa[c - 12],
         16 => f.supply_pressure_pa,
-        _ => f.pump_flow_m3s,
+        17 => f.pump_flow_m3s,
+        _ => f.spool_position_m[c - 18],
     }
 }
 
@@ -277,6 +287,12 @@ pub fn from_log(log: &RunLog, machine: &Machine) -> Result<Trace, GapError> {
     if !has("q_pump_m3s") {
         notes.push("no pump flow q_pump_m3s in the log: the pump flow is not compared".into());
         measured[17] = false;
+    }
+    if !["x_sp1_m", "x_sp2_m", "x_sp3_m", "x_sp4_m"].iter().all(|c| has(c)) {
+        notes.push("spool positions x_sp1_m–x_sp4_m incomplete: the spools are not compared".into());
+        for m in measured.iter_mut().skip(18) {
+            *m = false;
+        }
     }
     for (c, name) in [("v_p_v", "relief voltage"), ("pump_speed_frac", "pump speed"), ("enable", "enable")] {
         if !has(c) {
@@ -425,7 +441,7 @@ pub fn from_log(log: &RunLog, machine: &Machine) -> Result<Trace, GapError> {
         }
     }
     // pressure NaNs: flagged per row by leaving them NaN (the residual skips them)
-    for c in 8..18 {
+    for c in 8..N_CHANNELS {
         if measured[c] {
             let nan = sensors.iter().filter(|f| !channel_value(f, &[0.0; 4], c).is_finite()).count();
             if nan == n {

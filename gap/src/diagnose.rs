@@ -11,7 +11,8 @@
 //! model and its `fit` parameters ([`henre_sim_plant::ParamSpec::fit`]) are fitted on the
 //! training data by a bounded coordinate search (a coarse scan per parameter, then pattern
 //! steps halving from 0.2 of the normalised range); the held-out residual ranks them. Greedy
-//! forward selection: the best candidate is added while its held-out gain is **significant**:
+//! forward selection: the best candidate (held-out NRMSE; significant candidates within 2 % of the
+//! best are a tie, decided by the training fit) is added while its held-out gain is **significant**:
 //! the held-out objective falls by at least `min_gain` (default 5 %) *and* the paired per-window
 //! improvement has a t statistic ≥ `min_t` (default 2) over the held-out windows *and* the
 //! NRMSE drop is at least `min_share` (default 3 %) of the simulator's original NRMSE. The verdict is
@@ -65,6 +66,9 @@ pub struct DiagnoseOptions {
     pub dynamic_budget_s: f64,
     /// Evaluations per fitted parameter (coarse scan + pattern search).
     pub evals_per_param: usize,
+    /// Significant candidates whose held-out NRMSE is within this fraction of the best are a
+    /// tie, decided by the training objective.
+    pub tie_band: f64,
     /// After the first round only this many candidates (best held-out objective of round 1)
     /// are refitted.
     pub later_rounds_top: usize,
@@ -88,6 +92,7 @@ impl Default for DiagnoseOptions {
             dynamic_budget_s: 4.0,
             evals_per_param: 12,
             later_rounds_top: 6,
+            tie_band: 0.02,
         }
     }
 }
@@ -416,7 +421,7 @@ pub fn localise(
     }
     maps.duration_s = t_base;
     // kind with the largest mean normalised energy
-    let kinds = [ChannelKind::Position, ChannelKind::Velocity, ChannelKind::Pressure, ChannelKind::Flow];
+    let kinds = [ChannelKind::Position, ChannelKind::Velocity, ChannelKind::Pressure, ChannelKind::Flow, ChannelKind::Spool];
     let mut kind_nrmse = Vec::new();
     let mut best_kind = (ChannelKind::Velocity, -1.0);
     for k in kinds {
@@ -563,7 +568,7 @@ pub fn diagnose(data: &Data, machine: &Machine, opts: &DiagnoseOptions) -> Resul
                 Ok((id, fit, hold))
             })
             .collect();
-        let mut best: Option<(EffectId, Effects, Residual, f64, f64)> = None;
+        let mut sig: Vec<(EffectId, Effects, Residual, f64, f64)> = Vec::new();
         for r in results {
             let (id, fit, hold) = r?;
             let hn = hold.nrmse(&scales);
@@ -581,10 +586,16 @@ pub fn diagnose(data: &Data, machine: &Machine, opts: &DiagnoseOptions) -> Resul
                 t_stat: t,
                 significant,
             });
-            if significant && best.as_ref().is_none_or(|b| hn < b.3) {
-                best = Some((id, fit.effects, hold, hn, gain));
+            if significant {
+                sig.push((id, fit.effects, hold, hn, fit.train_j));
             }
         }
+        // best held-out NRMSE; a tie within `tie_band` of it goes to the better training fit
+        let best_h = sig.iter().map(|c| c.3).fold(f64::INFINITY, f64::min);
+        let best = sig
+            .into_iter()
+            .filter(|c| c.3 <= best_h * (1.0 + opts.tie_band))
+            .min_by(|a, b| a.4.total_cmp(&b.4));
         if round == 1 {
             let mut r1: Vec<(EffectId, f64)> = rows
                 .iter()

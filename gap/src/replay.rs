@@ -240,7 +240,7 @@ impl Replayer {
                     return f64::NAN;
                 }
                 let sim = channel_value(&self.sim[j], &rs[j], c);
-                if c < 8 {
+                if c < 8 || c >= 18 {
                     return sim - channel_value(&self.meas[j], &rm[j], c);
                 }
                 // pressures and flow: the closest measured value within ±tolerance (searched

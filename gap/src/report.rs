@@ -101,7 +101,8 @@ pub fn write(
             4 => "rad/s",
             5..=7 => "m/s",
             8..=16 => "Pa",
-            _ => "m³/s",
+            17 => "m³/s",
+            _ => "m",
         })
         .collect();
     let panels: Vec<Panel> = (0..chans.len())

@@ -62,7 +62,7 @@ pub struct DiagnoseArgs {
     /// Command → measurement offset: `auto` or seconds.
     #[arg(long, default_value = "auto")]
     pub time_offset: String,
-    /// Compare only these channel kinds (comma separated: position, velocity, pressure, flow).
+    /// Compare only these channel kinds (comma separated: position, velocity, pressure, flow, spool).
     #[arg(long, value_name = "KINDS")]
     pub channels: Option<String>,
     /// Most effects to add.
@@ -170,7 +170,8 @@ fn run_diagnose(a: DiagnoseArgs) -> anyhow::Result<()> {
                 "velocity" => Ok(ChannelKind::Velocity),
                 "pressure" => Ok(ChannelKind::Pressure),
                 "flow" => Ok(ChannelKind::Flow),
-                other => bail!("--channels: unknown kind `{other}` (position, velocity, pressure, flow)"),
+                "spool" => Ok(ChannelKind::Spool),
+                other => bail!("--channels: unknown kind `{other}` (position, velocity, pressure, flow, spool)"),
             })
             .collect::<anyhow::Result<_>>()?;
         real.restrict(&kinds);
