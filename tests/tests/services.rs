@@ -7,6 +7,9 @@
 //!   the killed service (only it) is restarted, the hold is released once it is healthy again,
 //!   and motion resumes without a jump in the commanded cylinder positions (the planner starts
 //!   from the measured pose).
+//! - `kill -9` of valve-io (the plant's relay opens, the watchdog holds) and of the watchdog
+//!   (valve-io neutral and the relay open by themselves on the stale verdict), then the same
+//!   recovery checks.
 //! - `henre demo` end to end: in lockstep twice with the same seed (byte-identical recordings),
 //!   and in real time.
 //!
@@ -237,5 +240,92 @@ fn demo_in_real_time_runs_the_elbow_and_reports_latency() -> anyhow::Result<()> 
     let max = p["max_abs_rz_error_m"].as_f64().expect("tracking error");
     assert!(max < 0.5, "max |Δ(r,z)| {max} m");
     let _ = std::fs::remove_dir_all(&dir);
+    Ok(())
+}
+
+/// Wait for the release after `after_tick`, check that only `victim` was restarted and that motion
+/// resumes without a jump; returns the release tick.
+fn recovered(h: &mut Harness, victim: ServiceId, pid: u32, after_tick: u64, others: &[(ServiceId, Option<u32>, u32)]) -> anyhow::Result<u64> {
+    let what = format!("kill -9 {}", victim.name());
+    let released = h.wait_until(Duration::from_secs(10), |l| {
+        l.safety.last().is_some_and(|r| r.s.hold == 0 && r.s.header.tick > after_tick)
+    })?;
+    assert!(released, "{what}: not released after the restart:\n{}{}", h.system.status(), h.logs());
+    let release_tick =
+        h.probe.log.safety.iter().find(|r| r.s.header.tick > after_tick && r.s.hold == 0).unwrap().s.header.tick;
+    assert_eq!(h.restarts(victim), 1, "{what}: restarted once");
+    assert_ne!(h.pid(victim), Some(pid), "{what}: new process");
+    for (s, p, r) in others {
+        assert_eq!(h.pid(*s), *p, "{what}: {} was restarted", s.name());
+        assert_eq!(h.restarts(*s), *r, "{what}: {} restart count changed", s.name());
+    }
+    h.wait_for_motion(MOTION_TIMEOUT)?;
+    h.run_for(Duration::from_millis(500))?;
+    let next_hold =
+        h.probe.log.safety.iter().find(|r| r.s.header.tick > release_tick && r.s.hold == 1).map_or(u64::MAX, |r| r.s.header.tick);
+    let (err, _, _) = command_vs_measured(&h.probe.log, release_tick, (release_tick + 60).min(next_hold));
+    let (_, step, _) = command_vs_measured(&h.probe.log, release_tick, (release_tick + 500).min(next_hold));
+    assert!(err < 0.01, "{what}: commanded position {:.1} mm from the measured one after the release", err * 1e3);
+    assert!(step < 0.002, "{what}: commanded position jumped {:.2} mm in one tick after the release", step * 1e3);
+    report(&what, "after release: max |y_d − y| (60 ms), max y_d step (500 ms)", format!("{:.2} mm, {:.3} mm", err * 1e3, step * 1e3));
+    Ok(release_tick)
+}
+
+#[test]
+fn kill_9_of_valve_io_and_of_the_watchdog_on_the_real_system_fails_safe_and_recovers() -> anyhow::Result<()> {
+    let mut h = Harness::start("real_kill_vio_wd", Spec::real_services())?;
+    let all = [ServiceId::Watchdog, ServiceId::SimPlant, ServiceId::ValveIo, ServiceId::Supervisor, ServiceId::Planner, ServiceId::Haptic];
+    for victim in [ServiceId::ValveIo, ServiceId::Watchdog] {
+        h.wait_for_motion(MOTION_TIMEOUT)?;
+        let others: Vec<_> = all.into_iter().filter(|s| *s != victim).map(|s| (s, h.pid(s), h.restarts(s))).collect();
+        let pid = h.signal(victim, libc::SIGKILL)?;
+        let what = format!("kill -9 {}", victim.name());
+        h.run_for(Duration::from_millis(300))?;
+        let log = &h.probe.log;
+        let hb = last_beat(log, victim, pid);
+        // the plant's relay opens by itself (stale inputs or stale verdict) and its spools spring back
+        let relay = log
+            .plant
+            .iter()
+            .find(|r| r.s.header.tick > hb && r.s.enable_line == 0)
+            .map(|r| r.s.header.tick)
+            .unwrap_or_else(|| panic!("{what}: plant relay never opened"));
+        // at the latest: the watchdog's hold (deadline) or its missing verdicts, + the relay's staleness
+        let bound = hb + HEARTBEAT_DEADLINE_MS + u64::from(SAFETY_STALE_CYCLES) + 2;
+        assert!(relay <= bound, "{what}: relay open at tick {relay}, last heartbeat {hb}");
+        report(&what, "plant enable relay open after the last heartbeat", format!("{} ms", relay - hb));
+        if let Some(t) = log.plant.iter().find(|r| r.s.header.tick >= relay && r.s.spool_position_m[1].abs() < 0.1e-3) {
+            report(&what, "plant boom spool < 0.1 mm after the relay opened", format!("{} ms", t.s.header.tick - relay));
+        }
+        let after = match victim {
+            ServiceId::ValveIo => {
+                // the watchdog holds on the missing heartbeat
+                let hold = log
+                    .safety
+                    .iter()
+                    .find(|r| r.s.header.tick > hb && r.s.hold == 1)
+                    .map(|r| r.s.header.tick)
+                    .unwrap_or_else(|| panic!("{what}: never held"));
+                assert!(hold <= hb + HEARTBEAT_DEADLINE_MS + 1, "{what}: hold at {hold}, last heartbeat {hb}");
+                report(&what, "watchdog hold after the last heartbeat", format!("{} ms", hold - hb));
+                hold
+            }
+            _ => {
+                // valve-io goes neutral by itself on the stale verdict
+                let last_verdict = log.safety.iter().filter(|r| r.s.header.source == ServiceId::Watchdog as u32).map(|r| r.s.header.tick).max().unwrap_or(hb);
+                let neutral = log
+                    .inputs
+                    .iter()
+                    .find(|r| r.s.header.tick > last_verdict.min(hb) && inputs_neutral(&r.s))
+                    .map(|r| r.s.header.tick)
+                    .unwrap_or_else(|| panic!("{what}: valve-io never neutral"));
+                assert!(neutral <= hb + u64::from(SAFETY_STALE_CYCLES) + 2, "{what}: neutral at {neutral}, last heartbeat {hb}");
+                report(&what, "valve-io neutral after the last verdict/heartbeat", format!("{} ms", neutral - hb));
+                // the restarted watchdog starts holding
+                relay
+            }
+        };
+        recovered(&mut h, victim, pid, after, &others)?;
+    }
     Ok(())
 }
