@@ -24,9 +24,10 @@
 //!
 //! **Reacting to force.** Perceived (delayed) handle force above the back-off threshold — a
 //! force peak — makes the person back off (lift and pull back a little for 0.4 s) and continue
-//! with a shallower cut and slower. A *hard-contact cue* is a force that rises steeply while the
-//! bucket stops although the hand is pushing: that is what hitting a buried object feels like
-//! (soil yields and shears; an object does not). Each cue is believed with a probability that
+//! with a shallower cut and slower. A *hard-contact cue* is a strong force (above half the
+//! tolerance) while the bucket stops although the hand is pushing — rising steeply (0.2 N within
+//! 0.2 s) or held for 0.5 s without the bucket yielding: that is what hitting a buried object
+//! feels like (soil yields and shears; an object does not). Not while the bucket is seen full. Each cue is believed with a probability that
 //! grows with skill; after `cues_to_detect` believed cues the person reports a detection (the
 //! study's button, with the time) and, with `stop_on_detection`, lifts out and stops.
 //!
@@ -286,6 +287,23 @@ pub struct OperatorStats {
     pub detection: Option<Detection>,
     /// Largest perceived handle force (N).
     pub max_felt_force_n: f64,
+    /// Diagnostics: decision steps (ms) while digging with a felt force above half the
+    /// tolerance that did not make a hard-contact cue, by the first condition that failed.
+    pub cue_blocked: CueBlocked,
+}
+
+/// Why a strong felt force did not count as a hard-contact cue (decision steps).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct CueBlocked {
+    /// A cue was already counted and the force has not dropped below 0.3 × tolerance since.
+    pub disarmed: u32,
+    /// The bucket stood still but the force neither rose by 0.2 N within 0.2 s nor was held
+    /// for the stall time yet.
+    pub no_rise: u32,
+    /// The bucket was seen moving.
+    pub moving: u32,
+    /// The bucket was seen (almost) full.
+    pub full: u32,
 }
 
 /// Derived behaviour numbers (see the module docs).
@@ -332,6 +350,11 @@ const K_VISUAL: f64 = 0.3;
 const VISUAL_ERR_MAX: f64 = 0.15;
 /// Largest visual correction of the internal mapping model (m; twice that in rad).
 const MODEL_CORRECTION_MAX: f64 = 0.05;
+/// A strong push that does not move the bucket for this long is a hard-contact cue (s).
+const STALL_CUE_S: f64 = 0.5;
+/// The seen bucket speed: tip positions every 10 ms, displacement over 20 of them (0.2 s).
+const SPEED_SAMPLE_S: f64 = 0.01;
+const SPEED_RING: usize = 21;
 
 /// The simulated operator. A [`HapticDevice`]: `read` advances the person and the handle to
 /// `t_s`, `display` is the force the handle pushes with and the bucket shown on the screen.
@@ -384,6 +407,14 @@ pub struct SimulatedOperator {
     n_transitions: usize,
     model_offset: [f64; 4],
     dig_since_s: f64,
+    stall_cue_s: f64,
+    typical_felt_n: f64,
+    typical_speed: f64,
+    typical_init: bool,
+    speed_ring: [[f64; 2]; SPEED_RING],
+    speed_head: usize,
+    speed_count: usize,
+    speed_clock_s: f64,
 }
 
 /// Phase transitions kept for the summary (the first ones; later ones are counted only).
@@ -445,6 +476,14 @@ impl SimulatedOperator {
             n_transitions: 0,
             model_offset: [0.0; 4],
             dig_since_s: 0.0,
+            stall_cue_s: 0.0,
+            typical_felt_n: 0.0,
+            typical_speed: 0.0,
+            typical_init: false,
+            speed_ring: [[0.0; 2]; SPEED_RING],
+            speed_head: 0,
+            speed_count: 0,
+            speed_clock_s: 0.0,
         })
     }
 
@@ -593,7 +632,45 @@ impl SimulatedOperator {
             let rise = felt_mag - self.perceived_at(dt, 0.2);
             let stopped = self.seen_speed < 0.3 * self.intended_speed.max(0.02);
             let full = self.scene.bucket_fill.is_finite() && self.scene.bucket_fill > 0.8;
-            if self.cue_armed && felt_mag > 0.5 * self.d.backoff_n && rise > 0.2 && stopped && !full {
+            if felt_mag > 0.5 * self.d.backoff_n {
+                let b = &mut self.stats.cue_blocked;
+                if !self.cue_armed {
+                    b.disarmed += 1;
+                } else if full {
+                    b.full += 1;
+                } else if !stopped && !(self.typical_init && self.seen_speed < 0.5 * self.typical_speed) {
+                    b.moving += 1;
+                } else if rise <= 0.2 && self.stall_cue_s + dt < STALL_CUE_S {
+                    b.no_rise += 1;
+                }
+            }
+            // … or a force that does not yield: relative to what digging felt like so far, a
+            // clearly larger force while the bucket goes clearly slower, for STALL_CUE_S (soil
+            // gives way, an object does not; a bucket stalling in soil builds up slowly and
+            // becomes the new "typical")
+            let strong = felt_mag > 0.5 * self.d.backoff_n;
+            let unusual = self.typical_init
+                && felt_mag > 1.3 * self.typical_felt_n + 0.1
+                && self.seen_speed < 0.5 * self.typical_speed;
+            if strong && unusual && !full {
+                self.stall_cue_s += dt;
+            } else {
+                self.stall_cue_s = 0.0;
+                // what digging usually feels like (3 s memory), learnt outside cue conditions
+                let a = (dt / 3.0).min(1.0);
+                if self.typical_init {
+                    self.typical_felt_n += a * (felt_mag - self.typical_felt_n);
+                    self.typical_speed += a * (self.seen_speed - self.typical_speed);
+                } else {
+                    self.typical_felt_n = felt_mag;
+                    self.typical_speed = self.seen_speed;
+                    self.typical_init = true;
+                }
+            }
+            let above_typical = !self.typical_init || felt_mag > 1.3 * self.typical_felt_n + 0.1;
+            let steep = rise > 0.2 && stopped && above_typical;
+            if self.cue_armed && strong && !full && (steep || self.stall_cue_s >= STALL_CUE_S) {
+                self.stall_cue_s = 0.0;
                 self.cue_armed = false;
                 self.stats.hard_cues += 1;
                 if self.stats.first_cue_s.is_none() {
@@ -684,6 +761,9 @@ impl SimulatedOperator {
                     self.z_cut += 0.3 * self.d.cut_m;
                     self.z_cut = self.z_cut.min(self.surface_est - 0.02);
                     self.speed_factor = (self.speed_factor * 0.8).max(0.4);
+                    // trying again: a new contact may give a new cue
+                    self.cue_armed = true;
+                    self.stall_cue_s = 0.0;
                     let r = self.resume;
                     self.enter(r);
                 }
@@ -780,10 +860,20 @@ impl SimulatedOperator {
         self.felt_count = (self.felt_count + 1).min(DELAY_LEN);
         if self.seen_valid {
             let tip = self.tip_of(&self.seen_pose);
-            if let Some(prev) = self.seen_tip_prev {
-                let s = ((tip[1] - prev[1]).powi(2) + (tip[2] - prev[2]).powi(2)).sqrt() / dt;
-                let a = (dt / 0.05).min(1.0);
-                self.seen_speed += a * (s - self.seen_speed);
+            // the speed a person sees: the displacement over the last 0.2 s (a per-cycle
+            // difference of a measured pose would be mostly sensor noise)
+            self.speed_clock_s += dt;
+            if self.speed_clock_s >= SPEED_SAMPLE_S || self.seen_tip_prev.is_none() {
+                self.speed_clock_s = 0.0;
+                self.speed_head = (self.speed_head + 1) % SPEED_RING;
+                self.speed_ring[self.speed_head] = [tip[1], tip[2]];
+                self.speed_count = (self.speed_count + 1).min(SPEED_RING);
+                if self.speed_count > 1 {
+                    let back = (self.speed_count - 1).min(SPEED_RING - 1);
+                    let old = self.speed_ring[(self.speed_head + SPEED_RING - back) % SPEED_RING];
+                    let d = ((tip[1] - old[0]).powi(2) + (tip[2] - old[1]).powi(2)).sqrt();
+                    self.seen_speed = d / (back as f64 * SPEED_SAMPLE_S);
+                }
             }
             self.seen_tip_prev = Some(tip);
             self.seen_tip = tip;

@@ -117,20 +117,29 @@ fn detects_a_buried_object_from_force_cues() {
 }
 
 #[test]
-fn skilled_operators_detect_more_often_than_novices() {
+fn skilled_operators_detect_sooner_than_novices() {
+    // a skilled person believes the first cue (95 %, one cue needed); a novice needs two
+    // believed cues at 50 % each — it keeps hitting the object before it reports
     let object = Some(Object { r_min: 2.2, r_max: 2.3, z_top: GROUND_Z_M - 0.08 });
-    let detected = |skill: f64| {
-        (1..=8)
-            .filter(|&seed| {
-                let mut o = op(seed);
-                o.skill = skill;
-                run(&o, object, 90.0).stats.detection.is_some()
-            })
-            .count()
+    let trial = |skill: f64| {
+        let (mut n, mut hits, mut delay) = (0, 0, 0.0);
+        for seed in 1..=8 {
+            let mut o = op(seed);
+            o.skill = skill;
+            let r = run(&o, object, 90.0);
+            hits += r.stats.hard_cues;
+            if let Some(d) = r.stats.detection {
+                n += 1;
+                delay += d.time_s - d.first_cue_s;
+            }
+        }
+        (n, hits, delay / n.max(1) as f64)
     };
-    let (novice, expert) = (detected(0.1), detected(0.9));
-    eprintln!("detections in 8 trenches: novice {novice}, expert {expert}");
-    assert!(expert >= novice + 3, "novice {novice}, expert {expert}");
+    let (novice, expert) = (trial(0.1), trial(0.9));
+    eprintln!("8 trenches (detections, cues felt, mean s from the first cue to the report): novice {novice:?}, expert {expert:?}");
+    assert!(expert.0 >= novice.0 && expert.0 >= 6, "{novice:?} vs {expert:?}");
+    assert!(expert.2 + 0.5 < novice.2, "experts report sooner: {novice:?} vs {expert:?}");
+    assert!(expert.1 < novice.1, "and hit the object fewer times before: {novice:?} vs {expert:?}");
 }
 
 #[test]
