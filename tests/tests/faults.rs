@@ -123,7 +123,7 @@ fn kill_9_of_valve_io_springs_the_plant_spools_to_neutral_through_the_enable_lin
     h.run_for(Duration::from_millis(300))?;
     let log = &h.probe.log;
     let hb = last_beat(log, ServiceId::ValveIo, pid);
-    let last_input = log.inputs.iter().filter(|r| r.s.header.tick <= hb + 1).last().expect("inputs before the kill").s;
+    let last_input = log.inputs.iter().rfind(|r| r.s.header.tick <= hb + 1).expect("inputs before the kill").s;
     assert_eq!(last_input.enable, 1, "valve-io had the relay closed");
     let hold = assert_hold_after(log, hb, "kill valve-io");
     report("kill -9 valve-io", "watchdog hold after last heartbeat", format!("{} ms", hold - hb));
@@ -154,7 +154,7 @@ fn watchdog_killed_makes_valve_io_and_the_relay_fail_safe() -> anyhow::Result<()
     h.signal(ServiceId::Watchdog, libc::SIGKILL)?;
     h.run_for(Duration::from_millis(60))?;
     let log = &h.probe.log;
-    let last = log.safety.iter().filter(|r| r.s.hold == 0).last().expect("verdicts before the kill").s.header.tick;
+    let last = log.safety.iter().rfind(|r| r.s.hold == 0).expect("verdicts before the kill").s.header.tick;
     // valve-io: the verdict is stale after SAFETY_STALE_CYCLES of its cycles → neutral, enable 0
     let after: Vec<_> = log.inputs.iter().filter(|r| r.s.header.tick > last).collect();
     let n =

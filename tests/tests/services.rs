@@ -55,8 +55,8 @@ fn command_vs_measured(log: &Log, from: u64, to: u64) -> (f64, f64, usize) {
         if let Some((kp, yp)) = prev
             && kp + 1 == k
         {
-            for i in 1..4 {
-                step = step.max((c.s.position[i] - yp[i]).abs());
+            for (y, p) in c.s.position.iter().zip(&yp).skip(1) {
+                step = step.max((y - p).abs());
             }
         }
         prev = Some((k, c.s.position));
@@ -146,7 +146,7 @@ fn kill_9_of_planner_supervisor_and_haptic_mid_motion_holds_restarts_only_it_and
             .iter()
             .find(|r| r.s.header.tick > release_tick && r.s.hold == 1)
             .map_or(u64::MAX, |r| r.s.header.tick);
-        let (err, step, n) = command_vs_measured(&h.probe.log, release_tick, (release_tick + 60).min(next_hold));
+        let (err, _, n) = command_vs_measured(&h.probe.log, release_tick, (release_tick + 60).min(next_hold));
         assert!(n > 10 || next_hold < release_tick + 60, "{what}: {n} position commands after the release");
         assert!(err < 0.01, "{what}: commanded position {:.1} mm from the measured one after the release", err * 1e3);
         let (_, step_1s, _) = command_vs_measured(&h.probe.log, release_tick, (release_tick + 500).min(next_hold));

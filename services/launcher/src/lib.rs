@@ -50,14 +50,14 @@ pub fn package_of(name: &str) -> &str {
 
 fn target_dirs() -> Vec<PathBuf> {
     let mut dirs = Vec::new();
-    if let Ok(exe) = std::env::current_exe() {
-        if let Some(d) = exe.parent() {
-            dirs.push(d.to_path_buf());
-            if d.file_name().is_some_and(|n| n == "deps" || n == "examples")
-                && let Some(p) = d.parent()
-            {
-                dirs.push(p.to_path_buf());
-            }
+    if let Ok(exe) = std::env::current_exe()
+        && let Some(d) = exe.parent()
+    {
+        dirs.push(d.to_path_buf());
+        if d.file_name().is_some_and(|n| n == "deps" || n == "examples")
+            && let Some(p) = d.parent()
+        {
+            dirs.push(p.to_path_buf());
         }
     }
     let profile = current_profile();
