@@ -378,3 +378,52 @@ fn the_inverse_dead_band_opens_the_spool_at_once() {
     assert!(t_open > 0.0125 && t_open < 0.08, "spool left the dead band after {t_open} s");
     assert!(t_move < 0.25, "boom moved after {t_move} s");
 }
+
+/// Peak over the run of the pump-fed flow the planner's feed-forward cylinder velocities ask
+/// for (cap area extending, rod area retracting; boom, stick, bucket — the Elbow does not use
+/// the swing), with its time (m³/s, s).
+fn peak_feed_forward_demand(m: &Machine, samples: &[Sample]) -> (f64, f64) {
+    use henre_machine::CylinderId;
+    let areas = [CylinderId::Boom, CylinderId::Stick, CylinderId::Bucket].map(|id| {
+        let c = m.cylinder(id);
+        (c.cap_area_m2, c.rod_area_m2)
+    });
+    let mut best = (0.0, 0.0);
+    for s in samples {
+        let q: f64 = (0..3)
+            .map(|i| {
+                let v = s.v_d[i + 1];
+                if v >= 0.0 { areas[i].0 * v } else { -areas[i].1 * v }
+            })
+            .sum();
+        if q > best.0 {
+            best = (q, s.t);
+        }
+    }
+    best
+}
+
+#[test]
+fn the_spec_elbow_asks_more_flow_than_the_limiter_leaves() {
+    // SPEC §4 Elbow, second leg 70 cm in 5 s (minimum jerk: peak wrist speed 1.875 · 0.7 / 5 =
+    // 0.26 m/s): the feed-forward alone asks ≈ 31.5 L/min of pump-fed flow (mostly the stick),
+    // while at the pump's maximum (SPEC §1: 35 L/min) the limiter leaves 35 − Q_min = 25 L/min.
+    // The demand scales with 1/T: the 7 s leg of `elbow-slow` asks 5/7 of it (≈ 22.5 L/min).
+    // Reduced plant: the planner's feed-forward does not depend on the plant.
+    let m = Machine::jd47();
+    let lpm = 1.0 / 60_000.0;
+    let available = m.hydraulics.pump_flow_rated_m3s - SupervisorConfig::default().flow_limiter.q_min_m3s;
+    assert!((available / lpm - 25.0).abs() < 1e-9);
+    let fast = run("elbow", Fidelity::Reduced, Controller::PiLead, RegulatorChoice::Els);
+    let slow = run("elbow-slow", Fidelity::Reduced, Controller::PiLead, RegulatorChoice::Els);
+    let (q_fast, t_fast) = peak_feed_forward_demand(&m, &fast.samples);
+    let (q_slow, _) = peak_feed_forward_demand(&m, &slow.samples);
+    eprintln!("peak feed-forward demand: elbow {:.1} L/min at {t_fast:.2} s, elbow-slow {:.1} L/min", q_fast / lpm, q_slow / lpm);
+    // measured 31.5 L/min at t = 7.13 s (in the second leg: the first takes 5 s) and 22.5 L/min
+    assert!(q_fast > 1.2 * available && q_fast < 1.35 * available, "elbow {} L/min", q_fast / lpm);
+    assert!(t_fast > 5.0 && t_fast < 11.5, "peak at {t_fast} s, not in the second leg");
+    assert!(q_slow < 0.95 * available, "elbow-slow {} L/min", q_slow / lpm);
+    assert!((q_slow / q_fast - 5.0 / 7.0).abs() < 0.02, "ratio {}", q_slow / q_fast);
+    // so the limiter must act on the SPEC Elbow (γ < 1) and not on elbow-slow
+    assert!(fast.metrics.min_gamma < 0.8, "elbow γ {}", fast.metrics.min_gamma);
+}
