@@ -427,3 +427,40 @@ fn the_spec_elbow_asks_more_flow_than_the_limiter_leaves() {
     // so the limiter must act on the SPEC Elbow (γ < 1) and not on elbow-slow
     assert!(fast.metrics.min_gamma < 0.8, "elbow γ {}", fast.metrics.min_gamma);
 }
+
+/// `flow-low` on the hifi plant with an effect spec applied on top of the defaults.
+fn flow_low_hifi_with(spec: &str) -> Metrics {
+    let mut req = ScenarioRequest::new("flow-low", Fidelity::Hifi, Controller::PiLead, RegulatorChoice::Els);
+    let mut pc = henre_sim_plant::PlantConfig::with_fidelity(Fidelity::Hifi);
+    let mut e = pc.effects().unwrap();
+    e.apply_spec(spec).unwrap();
+    pc.set_effects(&e);
+    req.plant = Some(pc);
+    run_req(&req).metrics
+}
+
+#[test]
+fn the_hifi_direction_error_under_the_limiter_comes_from_the_spool_stage_and_the_oil() {
+    // Where the hifi plant's 15.8° (95th pct 7.4°) of `flow-low` comes from (measured, seed 1;
+    // docs/hydraulic-control.md): the PVES's 40 Hz sample-and-hold (`spool_delay`) replaced by
+    // a pure delay of the same mean (12.5 ms, Eq. 4.4) gives 5.1° / 3.3°; without the oil's
+    // compliance and the sensor noise 1.7° / 0.7°. γ and the flows are the same in all three
+    // (min γ 0.40–0.43): the limiter scales every command alike, the plant's ripple turns the
+    // achieved direction.
+    let base = hifi("flow-low", Controller::PiLead);
+    let pure_delay = flow_low_hifi_with("spool_delay=pwm_hz:1000;delay_s:0.0125");
+    let stiff = flow_low_hifi_with("-oil_compliance,-sensor_noise");
+    for (n, m) in [("base", &base), ("pure delay", &pure_delay), ("stiff", &stiff)] {
+        eprintln!(
+            "{n}: direction while γ < 1 max {:.2}°, p95 {:.2}°, min γ {:.3}",
+            m.max_direction_error_rad.to_degrees(),
+            m.p95_direction_error_rad.to_degrees(),
+            m.min_gamma
+        );
+        assert!(m.min_gamma < 0.5 && m.direction_samples > 1000, "{n}: γ {}", m.min_gamma);
+    }
+    assert!(base.p95_direction_error_rad.to_degrees() > 5.0);
+    assert!(pure_delay.p95_direction_error_rad < 0.6 * base.p95_direction_error_rad);
+    assert!(pure_delay.max_direction_error_rad < 0.5 * base.max_direction_error_rad);
+    assert!(stiff.max_direction_error_rad.to_degrees() <= 5.0, "stiff: {}°", stiff.max_direction_error_rad.to_degrees());
+}
