@@ -31,7 +31,7 @@ enum Command {
     Demo(cmd::demo::DemoArgs),
     /// Benchmarks (pipeline latency, ...).
     Bench(cmd::bench::BenchArgs),
-    /// One simulated-operator trench through the multi-process system.
+    /// The digging study: a simulated operator digs a trench with a buried object (in-process loop).
     Dig(cmd::dig::DigArgs),
     /// Sim-to-real gap diagnosis.
     Gap(cmd::gap::GapArgs),
