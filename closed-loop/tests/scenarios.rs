@@ -442,13 +442,14 @@ fn flow_low_hifi_with(spec: &str) -> Metrics {
 #[test]
 fn the_hifi_direction_error_under_the_limiter_comes_from_the_spool_stage_and_the_oil() {
     // Where the hifi plant's 15.8° (95th pct 7.4°) of `flow-low` comes from (measured, seed 1;
-    // docs/hydraulic-control.md): the PVES's 40 Hz sample-and-hold (`spool_delay`) replaced by
-    // a pure delay of the same mean (12.5 ms, Eq. 4.4) gives 5.1° / 3.3°; without the oil's
-    // compliance and the sensor noise 1.7° / 0.7°. γ and the flows are the same in all three
+    // docs/hydraulic-control.md): the PVES's 40 Hz sample-and-hold (`spool_delay`: half a
+    // period + 2 ms) replaced by a pure delay of the same mean (14.5 ms) gives 5.5° / 3.7°
+    // (12.5 ms, Eq. 4.4: 5.1° / 3.3°); without the oil's compliance and the sensor noise
+    // 1.7° / 0.7°. γ and the flows are the same in all three
     // (min γ 0.40–0.43): the limiter scales every command alike, the plant's ripple turns the
     // achieved direction.
     let base = hifi("flow-low", Controller::PiLead);
-    let pure_delay = flow_low_hifi_with("spool_delay=pwm_hz:1000;delay_s:0.0125");
+    let pure_delay = flow_low_hifi_with("spool_delay=pwm_hz:1000;delay_s:0.0145");
     let stiff = flow_low_hifi_with("-oil_compliance,-sensor_noise");
     for (n, m) in [("base", &base), ("pure delay", &pure_delay), ("stiff", &stiff)] {
         eprintln!(
