@@ -638,7 +638,7 @@ impl SimulatedOperator {
                     b.disarmed += 1;
                 } else if full {
                     b.full += 1;
-                } else if !stopped && !(self.typical_init && self.seen_speed < 0.5 * self.typical_speed) {
+                } else if !(stopped || (self.typical_init && self.seen_speed < 0.5 * self.typical_speed)) {
                     b.moving += 1;
                 } else if rise <= 0.2 && self.stall_cue_s + dt < STALL_CUE_S {
                     b.no_rise += 1;
