@@ -28,6 +28,7 @@ use std::time::{Duration, Instant};
 use anyhow::{Context, bail};
 use henre_closed_loop::metrics::{self, Metrics, Sample};
 use henre_closed_loop::plots::{self, Figure};
+use henre_haptic::paths::{PathName, ScriptedPath};
 use henre_launcher::ProcState;
 use henre_launcher::bench::Percentiles;
 use henre_launcher::system::{Outcome, RunOptions, System, bench_deployment};
@@ -47,13 +48,7 @@ const LEAD_IN_S: f64 = 2.0;
 const STARTUP_S: f64 = 1.5;
 /// Rest after the path.
 const TAIL_S: f64 = 1.0;
-/// Durations of the haptic crate's scripted paths (lead-in excluded), `henre_haptic::paths`.
-const ELBOW_S: f64 = 10.0;
-const DIG_S: f64 = 21.5;
-/// Where both paths start (the Elbow's start, SPEC §4): wrist at (r, z) = (210, 60) cm, θ = 0,
-/// φ = 1.2 rad. The plant starts at rest there, so the planner's bumpless synchronisation has
-/// nothing to catch up.
-const START_WRIST_POSE: [f64; 4] = [0.0, 2.10, 0.60, 1.2];
+
 
 #[derive(clap::Args, Debug)]
 pub struct DemoArgs {
@@ -184,12 +179,17 @@ pub fn run(args: DemoArgs) -> anyhow::Result<()> {
 }
 
 fn run_phase(args: &DemoArgs, phase: &str, machine: &Machine, stop: &StopFlag) -> anyhow::Result<PhaseReport> {
-    let (scenario, path, path_s) = match phase {
-        "elbow" => ("free", "elbow", ELBOW_S),
-        "dig" => ("soil", "dig", DIG_S),
+    let (scenario, path, name) = match phase {
+        "elbow" => ("free", "elbow", PathName::Elbow),
+        "dig" => ("soil", "dig", PathName::Dig),
         other => bail!("unknown phase {other:?}"),
     };
-    let full_ticks = ((STARTUP_S + LEAD_IN_S + path_s + TAIL_S) * 1000.0).round() as u64;
+    // the haptic process plays this path (lead-in at rest, legs, at rest after); the plant
+    // starts at rest at its first pose, so the planner's bumpless synchronisation has nothing
+    // to catch up
+    let scripted = ScriptedPath::named(name, LEAD_IN_S, 1);
+    let start = scripted.start();
+    let full_ticks = ((STARTUP_S + scripted.duration_s() + TAIL_S) * 1000.0).round() as u64;
     let ticks = args.ticks.map_or(full_ticks, |t| t.min(full_ticks));
     let dir = args.run_dir.join(phase);
     let _ = std::fs::remove_dir_all(&dir);
@@ -209,7 +209,7 @@ fn run_phase(args: &DemoArgs, phase: &str, machine: &Machine, stop: &StopFlag) -
     file.set_field(
         ServiceId::SimPlant,
         "initial_wrist_pose",
-        Value::Array(START_WRIST_POSE.iter().map(|x| Value::Float(*x)).collect()),
+        Value::Array(start.iter().map(|x| Value::Float(*x)).collect()),
     );
     let mut extra_args = vec![(
         ServiceId::Haptic,
