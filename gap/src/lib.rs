@@ -15,6 +15,10 @@
 //!
 //! Method and criteria: `docs/gap.md`.
 
+// `!(a > b)` is deliberate: a NaN takes the safe branch. Index loops mirror the per-channel and
+// per-actuator arrays.
+#![allow(clippy::neg_cmp_op_on_partial_ord, clippy::needless_range_loop, clippy::too_many_arguments)]
+
 pub mod closed;
 pub mod data;
 pub mod diagnose;
