@@ -2,7 +2,9 @@
 //! measure the figures in docs/hydraulic-control.md and the test comments).
 //!
 //! `cargo run -p henre-closed-loop --example explore -- SCENARIO reduced|hifi pi-lead|p-only
-//! els|hydromech|constant OUT_DIR|- [nominal] [nolim] [qmin=L/MIN] [kflow=K] [kp=K] [eff=SPEC]`
+//! els|hydromech|constant OUT_DIR|- [nominal] [nolim] [qmin=L/MIN] [kflow=K] [kp=K] [kq=K] [uncomp]
+//! [plant-nocomp] [eff=SPEC]` (`uncomp`: the supervisor's (Q, ΔP) → spool map; `plant-nocomp`:
+//! sections without pressure compensators; `eff=` after `plant-nocomp`)
 //! (`DIRDBG=1` / `DIR2=1` print the direction samples). Panics on bad arguments: not a user
 //! command — `henre sim run` is.
 
@@ -38,8 +40,18 @@ fn main() {
         if let Some(v) = a.strip_prefix("kp=") {
             sup.k_p = v.parse().unwrap();
         }
+        if a == "uncomp" {
+            // supervisor: (Q, ΔP) → spool through the orifice law (Fig. 4.27)
+            sup.pressure_compensated = false;
+        }
+        if a == "plant-nocomp" {
+            // plant: sections without pressure compensators (Fig. 4.26 without)
+            let mut pc = req.plant.take().unwrap_or_else(|| henre_sim_plant::PlantConfig::with_fidelity(fid));
+            pc.compensators = false;
+            req.plant = Some(pc);
+        }
         if let Some(v) = a.strip_prefix("eff=") {
-            let mut pc = henre_sim_plant::PlantConfig::with_fidelity(fid);
+            let mut pc = req.plant.take().unwrap_or_else(|| henre_sim_plant::PlantConfig::with_fidelity(fid));
             let mut e = pc.effects().unwrap();
             e.apply_spec(v).unwrap();
             pc.set_effects(&e);
