@@ -418,7 +418,11 @@ fn the_spec_elbow_asks_more_flow_than_the_limiter_leaves() {
     let slow = run("elbow-slow", Fidelity::Reduced, Controller::PiLead, RegulatorChoice::Els);
     let (q_fast, t_fast) = peak_feed_forward_demand(&m, &fast.samples);
     let (q_slow, _) = peak_feed_forward_demand(&m, &slow.samples);
-    eprintln!("peak feed-forward demand: elbow {:.1} L/min at {t_fast:.2} s, elbow-slow {:.1} L/min", q_fast / lpm, q_slow / lpm);
+    eprintln!(
+        "peak feed-forward demand: elbow {:.1} L/min at {t_fast:.2} s, elbow-slow {:.1} L/min",
+        q_fast / lpm,
+        q_slow / lpm
+    );
     // measured 31.5 L/min at t = 7.13 s (in the second leg: the first takes 5 s) and 22.5 L/min
     assert!(q_fast > 1.2 * available && q_fast < 1.35 * available, "elbow {} L/min", q_fast / lpm);
     assert!(t_fast > 5.0 && t_fast < 11.5, "peak at {t_fast} s, not in the second leg");
@@ -463,5 +467,9 @@ fn the_hifi_direction_error_under_the_limiter_comes_from_the_spool_stage_and_the
     assert!(base.p95_direction_error_rad.to_degrees() > 5.0);
     assert!(pure_delay.p95_direction_error_rad < 0.6 * base.p95_direction_error_rad);
     assert!(pure_delay.max_direction_error_rad < 0.5 * base.max_direction_error_rad);
-    assert!(stiff.max_direction_error_rad.to_degrees() <= 5.0, "stiff: {}°", stiff.max_direction_error_rad.to_degrees());
+    assert!(
+        stiff.max_direction_error_rad.to_degrees() <= 5.0,
+        "stiff: {}°",
+        stiff.max_direction_error_rad.to_degrees()
+    );
 }
