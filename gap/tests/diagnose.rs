@@ -209,3 +209,39 @@ fn small_blind_evaluation() {
         assert!(json.get(k).is_some(), "{k}");
     }
 }
+
+/// An MCAP recording of the same samples gives the same trace (to the last bits: the MCAP JSON
+/// and the CSV text differ by an ulp in a few values).
+#[test]
+fn an_mcap_recording_reads_like_its_csv() {
+    use henre_runlog::mcap::{Compression, LogWriter, Recorded};
+    let m = Machine::jd47();
+    let (r, _) = deadband_case();
+    let log = henre_runlog::csv::read_log(r).unwrap();
+    let p = dir("mcap").join("rec.mcap");
+    let mut w = LogWriter::create(&p, Compression::Zstd).unwrap();
+    // the recorder's convention: the frame of tick k, the plant inputs valve-io sent at k − 1
+    for (k, rec) in log.records.iter().enumerate().take(3000) {
+        let mut inp = rec.inputs;
+        inp.header.tick = k as u64;
+        w.write(&Recorded::PlantInputs(inp)).unwrap();
+        let mut f = rec.sensors;
+        f.header.tick = k as u64 + 1;
+        w.write(&Recorded::SensorFrame(f)).unwrap();
+    }
+    w.finish().unwrap();
+    let from_mcap = load(&p, &m).unwrap();
+    let from_csv = henre_gap::data::from_log(&log, &m).unwrap();
+    assert_eq!(from_mcap.len(), 3000);
+    for k in 0..3000 {
+        for i in 0..4 {
+            let (a, b) = (from_mcap.sensors[k].position[i], from_csv.sensors[k].position[i]);
+            assert!((a - b).abs() <= 1e-12 * b.abs().max(1.0), "row {k}: {a} vs {b}");
+        }
+        for i in 0..4 {
+            let (a, b) = (from_mcap.inputs[k].spool_voltage[i], from_csv.inputs[k].spool_voltage[i]);
+            assert!((a - b).abs() <= 1e-12 * b.abs(), "row {k}: {a} vs {b}");
+        }
+        assert_eq!(from_mcap.tick[k], from_csv.tick[k]);
+    }
+}
