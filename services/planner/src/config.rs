@@ -52,6 +52,69 @@ pub enum CouplingTarget {
     Achievable,
 }
 
+/// Which power the planner's energy observer takes for the environment port (§7.5). Both are
+/// expressed per cylinder (boom, stick, bucket; the swing is not observed), so β2 acts as a rod
+/// speed reduction −β2 f per cylinder.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum PassivityPort {
+    /// Cylinder power (Eq. 7.29, V_scyl): ẏ · (F_hydr − Ĝ/J − credit · F̂_f), friction credited
+    /// only where it opposes the motion (`henre_haptic::passivity::EnvironmentPort::cylinder`).
+    #[default]
+    Cylinder,
+    /// End-effector power (Eq. 7.30, V_se): v_e · F̂_e = Θ̇ · τ̂_e, taken per cylinder as
+    /// ẏ · τ̂_e / J (the estimator's exogenous part, its own friction model subtracted).
+    EndEffector,
+}
+
+/// The environment-port passivity controller of the planner (§7.5): an energy observer on the
+/// scaled two-port (human port from the handle velocity and the coupling force the planner
+/// sent; environment port per [`PassivityPort`]) and the adaptive damping β2, applied as a
+/// reduction of the cylinder velocity command. The controller acts only while the command sets
+/// both `haptic_flags::PASSIVITY` and `haptic_flags::FORCE_FEEDFORWARD`; the observer runs in
+/// every position-mode cycle. β1 stays the haptic side's.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct EnvPassivityConfig {
+    pub port: PassivityPort,
+    /// V_s(0) (J). Range [0, 1e4].
+    pub initial_energy_j: f64,
+    /// Largest β2 (m/(N·s)). Range [0, 1].
+    pub beta2_max: f64,
+    /// Below this |f| (N) the environment port cannot dissipate. Range [0, 1e4].
+    pub min_force_n: f64,
+    /// Share of the friction estimate credited by the cylinder port. Range [0, 1]; default 0
+    /// (conservative: all friction counted as power into the environment).
+    pub friction_credit: f64,
+}
+
+impl Default for EnvPassivityConfig {
+    fn default() -> Self {
+        Self {
+            port: PassivityPort::Cylinder,
+            initial_energy_j: 0.0,
+            beta2_max: 1e-3,
+            min_force_n: 1.0,
+            friction_credit: 0.0,
+        }
+    }
+}
+
+impl EnvPassivityConfig {
+    /// The observer's settings: all of a deficit at the environment port (α = 0, β1 ≡ 0).
+    pub fn observer_config(&self) -> henre_haptic::passivity::PassivityConfig {
+        henre_haptic::passivity::PassivityConfig {
+            enabled: false,
+            initial_energy_j: self.initial_energy_j,
+            human_share: 0.0,
+            beta1_max: 0.0,
+            beta2_max: self.beta2_max,
+            min_velocity_m_s: 1e-4,
+            min_force_n: self.min_force_n,
+        }
+    }
+}
+
 /// Weights and budget of the gradient IK (Eq. 3.47).
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -134,6 +197,8 @@ pub struct PlannerConfig {
     pub shaping: ShapingConfig,
     /// Virtual fixtures (§7.4).
     pub fixtures: FixtureConfig,
+    /// Environment-port passivity (§7.5, β2).
+    pub passivity: EnvPassivityConfig,
     /// The pressure-based bucket force estimate (Eq. 5.36–5.38).
     pub estimator: EstimatorConfig,
     /// Identified gravity and friction parameters (Eq. 5.3, `henre identify` writes them);
@@ -161,6 +226,7 @@ impl Default for PlannerConfig {
             feedforward_gain: 1.0,
             shaping: ShapingConfig::default(),
             fixtures: FixtureConfig::default(),
+            passivity: EnvPassivityConfig::default(),
             estimator: EstimatorConfig::default(),
             force_params: None,
             rate_filter_s: 0.02,
@@ -264,7 +330,11 @@ impl PlannerConfig {
             (0.0..=100.0).contains(&sh.position_gain_per_s),
             "[0, 100] 1/s",
         )?;
-        self.fixtures.validate().map_err(|(field, value, range)| PlannerConfigError::OutOfRange { field, value, range })?;
+        self.fixtures.validate().map_err(|(field, value, range)| PlannerConfigError::OutOfRange {
+            field,
+            value,
+            range,
+        })?;
         if !(0.0..=1.0).contains(&self.estimator.friction_credit) {
             return Err(PlannerConfigError::OutOfRange {
                 field: "estimator.friction_credit",
@@ -272,6 +342,20 @@ impl PlannerConfig {
                 range: "[0, 1]",
             });
         }
+        let pc = &self.passivity;
+        self.passivity.observer_config().validate().map_err(|(field, value, range)| {
+            PlannerConfigError::OutOfRange {
+                field: match field {
+                    "initial_energy_j" => "passivity.initial_energy_j",
+                    "beta2_max" => "passivity.beta2_max",
+                    "min_force_n" => "passivity.min_force_n",
+                    _ => "passivity",
+                },
+                value,
+                range,
+            }
+        })?;
+        check("passivity.friction_credit", pc.friction_credit, (0.0..=1.0).contains(&pc.friction_credit), "[0, 1]")?;
         if let Some(p) = &self.force_params {
             p.validate().map_err(|e| PlannerConfigError::ForceParams(e.to_string()))?;
         }
@@ -303,5 +387,14 @@ mod tests {
         assert!(c.validate().unwrap_err().to_string().contains("sync_speed[1]"));
         let c = PlannerConfig { coupling_stiffness: [1.0, 1.0, -1.0, 1.0], ..Default::default() };
         assert!(c.validate().unwrap_err().to_string().contains("coupling_stiffness[2]"));
+        let e = PlannerConfig::from_toml_str("[passivity]\nbeta2_max = 2.0\n").unwrap_err();
+        assert!(e.to_string().contains("passivity.beta2_max"), "{e}");
+        let e = PlannerConfig::from_toml_str("[passivity]\nport = \"handle\"\n").unwrap_err();
+        assert!(e.to_string().contains("port"), "{e}");
+        let mut c = PlannerConfig::default();
+        c.passivity.friction_credit = f64::NAN;
+        assert!(c.validate().unwrap_err().to_string().contains("passivity.friction_credit"));
+        let p = PlannerConfig::from_toml_str("[passivity]\nport = \"end-effector\"\n").unwrap();
+        assert_eq!(p.passivity.port, PassivityPort::EndEffector);
     }
 }

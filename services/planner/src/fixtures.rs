@@ -190,7 +190,13 @@ mod tests {
     fn object_disc_pushes_out_radially() {
         let f = FixtureConfig {
             trench: None,
-            objects: vec![ObjectFixture { r_m: 3.0, z_m: -1.0, radius_m: 0.3, swing_rad: 0.0, swing_half_width_rad: 0.3 }],
+            objects: vec![ObjectFixture {
+                r_m: 3.0,
+                z_m: -1.0,
+                radius_m: 0.3,
+                swing_rad: 0.0,
+                swing_half_width_rad: 0.3,
+            }],
         };
         f.validate().unwrap();
         let mut x = [0.0, 3.1, -1.0, 0.0];

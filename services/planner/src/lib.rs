@@ -12,14 +12,19 @@
 //! | [`shaping`] | impedance shaping: stall curve, β for (r, z) and φ, controllers full/half/off | Eq. 7.9–7.11 |
 //! | [`fixtures`] | virtual fixtures: trench depth/grade, known-object keep-out discs | §7.4, Fig. 7.15 |
 //!
-//! Passivity (§7.5) acts on the haptic side (`henre-haptic`).
+//! Passivity (§7.5): β1 (human port) acts on the haptic side (`henre-haptic`); the planner runs
+//! the same `henre_haptic::passivity::PassivityObserver` on the environment port (cylinder or
+//! end-effector power, [`EnvPassivityConfig`]) and applies β2 to the rod speed commands.
 
 pub mod config;
 pub mod fixtures;
 pub mod planner;
 pub mod shaping;
 
-pub use config::{CouplingTarget, CylinderLaw, GradientConfig, IkMethod, PlannerConfig, PlannerConfigError};
+pub use config::{
+    CouplingTarget, CylinderLaw, EnvPassivityConfig, GradientConfig, IkMethod, PassivityPort, PlannerConfig,
+    PlannerConfigError,
+};
 pub use fixtures::{FixtureConfig, ObjectFixture, TrenchFixture};
 pub use planner::{Planner, PlannerError, PlannerFaults, PlannerState, PlannerTrace, saturate_coupling};
 pub use shaping::{ControllerChoice, ForceSource, ShapingConfig, beta, shaping_factors, stall_force};

@@ -72,7 +72,9 @@ fn main() -> anyhow::Result<()> {
                 stage = match it.next().map(String::as_str) {
                     Some("planner") => Stage::Planner,
                     Some("pass-through") => Stage::PassThrough,
-                    other => anyhow::bail!("henre-planner: --stage {other:?}: expected \"planner\" or \"pass-through\""),
+                    other => {
+                        anyhow::bail!("henre-planner: --stage {other:?}: expected \"planner\" or \"pass-through\"")
+                    }
                 }
             }
             other => anyhow::bail!("henre-planner: unknown option {other:?} (known: --stage planner|pass-through)"),

@@ -21,7 +21,9 @@
 //! (x_b − x_m) (Eq. 7.1) and F_e (the pressure estimate of stage 1, or the load cell); with
 //! [`CylinderLaw::Position`] the supervisor adds the position term (Eq. 4.49), so stage 7 sends
 //! y″_d = y + β (y_d − y) and v″_d = β v_d, which scales the supervisor's whole v_dc by β.
-//! Passivity (§7.5) acts on the haptic side; the direct force feed-forward (Eq. 7.5) is added
+//! Stage 7b (after `to_cylinder`): the environment-port energy observer and β2 (§7.5,
+//! `Planner::dampen_environment`), active with PASSIVITY + FORCE_FEEDFORWARD; β1 stays on the haptic
+//! side. The direct force feed-forward (Eq. 7.5) is added
 //! here in stage 8 when the command asks for it.
 //!
 //! Task velocities at the interface (`HapticCommand::task_velocity`) are `[θ̇ (rad/s), ṙ, ż, φ̇]`;
@@ -36,13 +38,14 @@
 //! panics and never allocates.
 
 use henre_force::{BucketForceEstimator, ForceError, ForceParams, LoadCell};
+use henre_haptic::passivity::{EnvironmentPort, HumanPort, PassivityObserver};
 use henre_machine::{ControlPoint, GradientIk, Machine, TaskPose, wrap_angle};
 use henre_shared_types::{
     CylinderCommand, CylinderMode, HapticCommand, HapticFeedback, MotionMode, SampleHeader, SensorFrame, ServiceId,
     ShapingController, constraint_bits, feedback_flags, haptic_flags, sensor_bits,
 };
 
-use crate::config::{CouplingTarget, CylinderLaw, IkMethod, PlannerConfig, PlannerConfigError};
+use crate::config::{CouplingTarget, CylinderLaw, IkMethod, PassivityPort, PlannerConfig, PlannerConfigError};
 use crate::shaping::{ForceSource, shaping_factors};
 
 /// Why a planner could not be built.
@@ -121,6 +124,14 @@ pub struct PlannerTrace {
     pub shaping_force: [f64; 3],
     pub v_dc: [f64; 3],
     pub beta: [f64; 2],
+    /// Stage 7b (§7.5): the environment-port controller acted on this cycle's command
+    /// (PASSIVITY + FORCE_FEEDFORWARD), β2 (m/(N·s)), the observed energy W before and V_s after
+    /// the damping (J), and the rod-speed reduction applied `[·, boom, stick, bucket]` (m/s).
+    pub passivity_active: bool,
+    pub beta2: f64,
+    pub passivity_observed_j: f64,
+    pub passivity_energy_j: f64,
+    pub passivity_dv: [f64; 4],
 }
 
 /// The planner. See the module docs.
@@ -138,6 +149,10 @@ pub struct Planner {
     load_cell: LoadCell,
     faults: PlannerFaults,
     trace: PlannerTrace,
+    /// Energy observer + β2 on the environment port (§7.5).
+    observer: PassivityObserver,
+    /// The coupling force sent last cycle (what the operator holds against), task units.
+    last_coupling: [f64; 4],
 }
 
 /// Outcome of stage 2.
@@ -174,6 +189,8 @@ impl Planner {
             load_cell: LoadCell::new(machine),
             faults: PlannerFaults::default(),
             trace: PlannerTrace { beta: [1.0, 1.0], ..PlannerTrace::default() },
+            observer: PassivityObserver::new(&config.passivity.observer_config()),
+            last_coupling: [0.0; 4],
         })
     }
 
@@ -199,9 +216,17 @@ impl Planner {
         &self.estimator
     }
 
-    /// Forget the synchronisation: the next engaged cycle starts again from the measured pose.
+    /// The environment-port energy observer (V_s, its minimum, the energy dissipated by β2).
+    pub fn passivity(&self) -> &PassivityObserver {
+        &self.observer
+    }
+
+    /// Forget the synchronisation: the next engaged cycle starts again from the measured pose
+    /// (and the energy observer from V_s(0)).
     pub fn reset(&mut self) {
         self.engaged = None;
+        self.observer.reset();
+        self.last_coupling = [0.0; 4];
         if let Some(g) = self.gradient.as_mut() {
             g.reset();
         }
@@ -214,6 +239,9 @@ impl Planner {
         self.trace.ik_iterations = 0;
         self.trace.fixture_active = false;
         self.trace.v_dc = [0.0; 3];
+        self.trace.passivity_active = false;
+        self.trace.beta2 = 0.0;
+        self.trace.passivity_dv = [0.0; 4];
         // 1 — measure (+ rod speeds and the bucket force estimate)
         if !self.measure(sensors, haptic) {
             self.faults.sensor += 1;
@@ -252,13 +280,16 @@ impl Planner {
         // 6 — impedance shaping (Eq. 7.9–7.11)
         self.shape(haptic, true);
         // 7 — cylinder space
-        let Some(cylinder) = self.to_cylinder() else {
+        let Some(mut cylinder) = self.to_cylinder() else {
             self.faults.kinematics += 1;
             return self.hold();
         };
+        // 7b — environment-port passivity (§7.5): observer, β2 on the rod speeds
+        self.dampen_environment(haptic, &mut cylinder);
         self.trace.state = if synced { PlannerState::Tracking } else { PlannerState::Synchronising };
         // 8 — feedback
         let fb = self.feedback(haptic, synced);
+        self.last_coupling = fb.coupling_force;
         (cylinder, fb)
     }
 
@@ -459,6 +490,67 @@ impl Planner {
             velocity: v_d,
             mode: [mode; 4],
         })
+    }
+
+    /// Stage 7b: the energy observer of the scaled two-port (Eq. 7.27) and the environment
+    /// port's adaptive damping β2 (Eq. 7.28). Human port: v′_h = the commanded task velocity
+    /// (`[r θ̇, ṙ, ż, φ̇]`) and f′_h = −(the coupling force sent last cycle), the force the
+    /// operator holds against the display. Environment port per cylinder (boom, stick, bucket):
+    /// ẏ (filtered) and f from [`PassivityPort`]. If the predicted energy W goes negative and
+    /// the command sets PASSIVITY + FORCE_FEEDFORWARD, each rod speed command is reduced by
+    /// β2 f_i; what the speed saturation cut off is booked back into V_s
+    /// ([`PassivityObserver::adjust`]). Without valid pressures the observer is not stepped.
+    fn dampen_environment(&mut self, h: &HapticCommand, cylinder: &mut CylinderCommand) {
+        let est = *self.estimator.trace();
+        if !self.trace.estimate_valid || !est.valid {
+            return;
+        }
+        let want = haptic_flags::PASSIVITY | haptic_flags::FORCE_FEEDFORWARD;
+        let active = h.flags & want == want;
+        self.observer.set_enabled(active);
+        let r = h.task_position[1];
+        let v = h.task_velocity;
+        let fc = self.last_coupling;
+        let human = HumanPort { velocity: [r * v[0], v[1], v[2], v[3]], force: [-fc[0], -fc[1], -fc[2], -fc[3]] };
+        let mut rates = self.trace.actuator_rates;
+        rates[0] = 0.0;
+        let env = match self.config.passivity.port {
+            PassivityPort::Cylinder => EnvironmentPort::cylinder(
+                rates,
+                est.hydraulic_force_n,
+                est.gravity_force_n,
+                est.friction_force_n,
+                self.config.passivity.friction_credit,
+            ),
+            PassivityPort::EndEffector => {
+                let mut f = [0.0; 4];
+                for i in 1..4 {
+                    f[i] = est.exogenous_torque_nm[i] / est.actuator_jacobian[i];
+                }
+                EnvironmentPort { velocity: rates, force: f }
+            }
+        };
+        let mut env = env;
+        env.force[0] = 0.0;
+        let out = self.observer.step(&human, &env, self.config.period_s);
+        self.trace.passivity_active = active;
+        self.trace.beta2 = out.beta2;
+        self.trace.passivity_observed_j = out.observed_j;
+        if out.beta2 > 0.0 {
+            let mut applied = 0.0;
+            let mut intended = 0.0;
+            for i in 1..4 {
+                let lim = self.config.max_actuator_speed[i];
+                let before = cylinder.velocity[i];
+                let after = (before - out.beta2 * env.force[i]).clamp(-lim, lim);
+                cylinder.velocity[i] = after;
+                self.trace.passivity_dv[i] = after - before;
+                applied += (before - after) * env.force[i];
+                intended += out.beta2 * env.force[i] * env.force[i];
+            }
+            self.observer.adjust((applied - intended) * self.config.period_s);
+        }
+        self.trace.passivity_energy_j = self.observer.energy_j();
     }
 
     /// Stage 8: the virtual coupling towards x_b (Eq. 7.2): the measured pose or the achievable

@@ -97,7 +97,9 @@ impl ShapingConfig {
     /// The controller in force for a command's raw code (an unknown code was rejected earlier).
     pub fn resolve(&self, command_code: u32) -> ShapingController {
         match self.controller {
-            ControllerChoice::FromCommand => ShapingController::from_u32(command_code).unwrap_or(ShapingController::Off),
+            ControllerChoice::FromCommand => {
+                ShapingController::from_u32(command_code).unwrap_or(ShapingController::Off)
+            }
             ControllerChoice::Off => ShapingController::Off,
             ControllerChoice::Half => ShapingController::Half,
             ControllerChoice::Full => ShapingController::Full,
@@ -136,7 +138,12 @@ pub fn beta(v: &[f64], f: &[f64], max_force: f64, max_speed: f64) -> f64 {
 
 /// β for (r, z) and for φ: `v_dc = [ṙ, ż, φ̇]`, `f_e = [F_r, F_z, τ_φ]`.
 #[inline]
-pub fn shaping_factors(config: &ShapingConfig, controller: ShapingController, v_dc: &[f64; 3], f_e: &[f64; 3]) -> [f64; 2] {
+pub fn shaping_factors(
+    config: &ShapingConfig,
+    controller: ShapingController,
+    v_dc: &[f64; 3],
+    f_e: &[f64; 3],
+) -> [f64; 2] {
     let Some(f_max) = config.max_force_n(controller) else { return [1.0, 1.0] };
     let b_rz = beta(&v_dc[..2], &f_e[..2], f_max, config.max_speed_m_s);
     let b_phi = beta(&v_dc[2..], &f_e[2..], f_max * config.torque_lever_m, config.max_rate_rad_s);
