@@ -222,13 +222,23 @@ pub struct Data {
 
 impl Data {
     /// One log split in time, or two logs.
-    pub fn new(real: Trace, holdout: Option<Trace>, train_fraction: f64, real_name: &str, hold_name: Option<&str>) -> Self {
+    pub fn new(
+        real: Trace,
+        holdout: Option<Trace>,
+        train_fraction: f64,
+        real_name: &str,
+        hold_name: Option<&str>,
+    ) -> Self {
         match holdout {
-            Some(h) => {
-                Self { train: real, hold: h, train_name: real_name.to_string(), hold_name: hold_name.unwrap_or("holdout").to_string() }
-            }
+            Some(h) => Self {
+                train: real,
+                hold: h,
+                train_name: real_name.to_string(),
+                hold_name: hold_name.unwrap_or("holdout").to_string(),
+            },
             None => {
-                let cut = real.t.iter().position(|&t| t >= train_fraction * real.duration_s()).unwrap_or(real.len() / 2);
+                let cut =
+                    real.t.iter().position(|&t| t >= train_fraction * real.duration_s()).unwrap_or(real.len() / 2);
                 let (a, b) = (real.slice(0, cut), real.slice(cut, real.len()));
                 Self {
                     train: a,
@@ -293,7 +303,8 @@ fn fit_candidate(
     rep.offset_ticks = offset;
     let ws = subsample(train, train_ws, if rep.is_dynamic() { opts.dynamic_budget_s } else { opts.train_budget_s });
     let specs: Vec<&'static ParamSpec> = id.spec().fit_params().collect();
-    let mut u: Vec<f64> = specs.iter().map(|p| to_unit(p, e.settings(id).params[id.spec().param_index(p.name).unwrap_or(0)])).collect();
+    let mut u: Vec<f64> =
+        specs.iter().map(|p| to_unit(p, e.settings(id).params[id.spec().param_index(p.name).unwrap_or(0)])).collect();
     let eval = |u: &[f64], rep: &mut Replayer| -> f64 {
         let mut trial = e;
         set_fit(&mut trial, id, &specs, u);
@@ -357,23 +368,42 @@ pub fn fitted_params(e: &Effects, id: EffectId) -> BTreeMap<String, f64> {
 }
 
 /// Paired comparison of per-window energies: relative gain of the total and t statistic.
+///
+/// The t statistic is taken over the per-window log ratios ln((E_before + f) / (E_after + f))
+/// of the per-term window energies (f: a tenth of the median before-energy, so quiet windows
+/// at the noise floor count as "no change"). An effect that acts only at some events (a
+/// spool delay at reversals, a dead band at crossings) changes a few windows by a lot and the
+/// rest not at all; the raw energy differences are then heavy-tailed and their t statistic
+/// stays small even for a large, consistent improvement — the log ratios are not dominated by
+/// the few largest windows, while an effect that helps nowhere on held-out data still gives
+/// ratios scattered around zero.
 fn paired(before: &[(f64, f64)], after: &[(f64, f64)]) -> (f64, f64) {
-    let mut d = Vec::new();
+    let mut pairs = Vec::new();
     let (mut sb, mut sa) = (0.0, 0.0);
     for (b, a) in before.iter().zip(after) {
         if b.0.is_finite() && a.0.is_finite() && b.1 > 0.0 {
-            d.push((b.0 - a.0) / b.1);
+            pairs.push((b.0 / b.1, a.0 / b.1));
             sb += b.0;
             sa += a.0;
         }
     }
-    let n = d.len() as f64;
+    let n = pairs.len() as f64;
     if n < 2.0 || sb <= 0.0 {
         return (0.0, 0.0);
     }
+    let mut eb: Vec<f64> = pairs.iter().map(|p| p.0).collect();
+    eb.sort_by(f64::total_cmp);
+    let f = (0.1 * eb[eb.len() / 2]).max(1e-300);
+    let d: Vec<f64> = pairs.iter().map(|&(b, a)| ((b + f) / (a + f)).ln()).collect();
     let mean = d.iter().sum::<f64>() / n;
     let var = d.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (n - 1.0);
-    let t = if var > 0.0 { mean / (var / n).sqrt() } else if mean > 0.0 { f64::INFINITY } else { 0.0 };
+    let t = if var > 0.0 {
+        mean / (var / n).sqrt()
+    } else if mean > 0.0 {
+        f64::INFINITY
+    } else {
+        0.0
+    };
     (1.0 - sa / sb, t)
 }
 
@@ -386,7 +416,10 @@ pub fn localise(
     bin_s: f64,
 ) -> (Location, Vec<(String, String, f64)>, Vec<(String, f64)>, Maps) {
     let mut cell = [[0.0; N_REGIMES]; N_CHANNELS];
+    let mut cell_n = [[0.0; N_REGIMES]; N_CHANNELS];
     let mut count = [0.0; N_CHANNELS];
+    // mean normalised energy of each well-filled time bin, per channel (for the noise floor)
+    let mut bin_means: Vec<Vec<f64>> = vec![Vec::new(); N_CHANNELS];
     let mut maps = Maps { time_bins_s: bin_s, ..Maps::default() };
     let mut t_base = 0.0;
     for (trace, ws) in parts {
@@ -402,6 +435,7 @@ pub fn localise(
                         let e = (r[c] / scales[c]).powi(2);
                         let g = channel_regime(&regimes[k], channel_actuator(c));
                         cell[c][g as usize] += e;
+                        cell_n[c][g as usize] += 1.0;
                         count[c] += 1.0;
                         tm[c][bin] += e;
                         tn[c][bin] += 1.0;
@@ -413,15 +447,36 @@ pub fn localise(
             if maps.time_map.len() < N_CHANNELS {
                 maps.time_map.push(Vec::new());
             }
+            let full = tn[c].iter().copied().fold(0.0, f64::max);
             for b in 0..nb {
                 maps.time_map[c].push(if tn[c][b] > 0.0 { (tm[c][b] / tn[c][b]).sqrt() } else { 0.0 });
+                if tn[c][b] >= 0.5 * full && tn[c][b] > 0.0 {
+                    bin_means[c].push(tm[c][b] / tn[c][b]);
+                }
             }
         }
         t_base += nb as f64 * bin_s;
     }
     maps.duration_s = t_base;
+    // Energy above each channel's noise floor: the floor is the mean energy of the channel's
+    // quietest time bins (10th percentile of the bin means) — sensor noise and quantisation
+    // are stationary, the model's gap is not. Without the floor a noisy sensor (the 12-bit
+    // swing encoder) or a channel with a larger noise/scale ratio takes the location from the
+    // channel where the model is actually wrong.
+    for c in 0..N_CHANNELS {
+        let v = &mut bin_means[c];
+        if v.len() < 5 {
+            continue;
+        }
+        v.sort_by(f64::total_cmp);
+        let floor = v[v.len() / 10];
+        for g in 0..N_REGIMES {
+            cell[c][g] = (cell[c][g] - floor * cell_n[c][g]).max(0.0);
+        }
+    }
     // kind with the largest mean normalised energy
-    let kinds = [ChannelKind::Position, ChannelKind::Velocity, ChannelKind::Pressure, ChannelKind::Flow, ChannelKind::Spool];
+    let kinds =
+        [ChannelKind::Position, ChannelKind::Velocity, ChannelKind::Pressure, ChannelKind::Flow, ChannelKind::Spool];
     let mut kind_nrmse = Vec::new();
     let mut best_kind = (ChannelKind::Velocity, -1.0);
     for k in kinds {
@@ -441,14 +496,17 @@ pub fn localise(
         }
     }
     let kind = best_kind.0;
-    let kind_total: f64 = (0..N_CHANNELS).filter(|&c| channel_kind(c) == kind).map(|c| cell[c].iter().sum::<f64>()).sum();
+    let kind_total: f64 =
+        (0..N_CHANNELS).filter(|&c| channel_kind(c) == kind).map(|c| cell[c].iter().sum::<f64>()).sum();
     let mut ranking = Vec::new();
     for c in 0..N_CHANNELS {
         for g in Regime::ALL {
             let e = cell[c][g as usize];
             if e > 0.0 {
-                let total: f64 =
-                    (0..N_CHANNELS).filter(|&d| channel_kind(d) == channel_kind(c)).map(|d| cell[d].iter().sum::<f64>()).sum();
+                let total: f64 = (0..N_CHANNELS)
+                    .filter(|&d| channel_kind(d) == channel_kind(c))
+                    .map(|d| cell[d].iter().sum::<f64>())
+                    .sum();
                 ranking.push((c, g, e / total.max(1e-300)));
             }
         }
@@ -592,10 +650,7 @@ pub fn diagnose(data: &Data, machine: &Machine, opts: &DiagnoseOptions) -> Resul
         }
         // best held-out NRMSE; a tie within `tie_band` of it goes to the better training fit
         let best_h = sig.iter().map(|c| c.3).fold(f64::INFINITY, f64::min);
-        let best = sig
-            .into_iter()
-            .filter(|c| c.3 <= best_h * (1.0 + opts.tie_band))
-            .min_by(|a, b| a.4.total_cmp(&b.4));
+        let best = sig.into_iter().filter(|c| c.3 <= best_h * (1.0 + opts.tie_band)).min_by(|a, b| a.4.total_cmp(&b.4));
         if round == 1 {
             let mut r1: Vec<(EffectId, f64)> = rows
                 .iter()
