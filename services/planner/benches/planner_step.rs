@@ -43,7 +43,7 @@ fn inputs(m: &Machine) -> Vec<(SensorFrame, HapticCommand)> {
                 task_velocity: [0.0, -0.1 * a.sin(), 0.1 * a.cos(), 0.0],
                 mode: MotionMode::Position as u32,
                 controller: ShapingController::Full as u32,
-                flags: haptic_flags::ENGAGED | haptic_flags::FORCE_FEEDFORWARD,
+                flags: haptic_flags::ENGAGED | haptic_flags::FORCE_FEEDFORWARD | haptic_flags::PASSIVITY,
                 ..HapticCommand::default()
             };
             (f, h)
@@ -65,7 +65,13 @@ fn bench(c: &mut Criterion) {
         })
     });
     let fixtures = FixtureConfig {
-        trench: Some(TrenchFixture { floor_z_m: -0.2, r_ref_m: 2.0, grade: 0.05, swing_rad: 0.0, swing_half_width_rad: 0.5 }),
+        trench: Some(TrenchFixture {
+            floor_z_m: -0.2,
+            r_ref_m: 2.0,
+            grade: 0.05,
+            swing_rad: 0.0,
+            swing_half_width_rad: 0.5,
+        }),
         objects: vec![ObjectFixture { r_m: 1.9, z_m: 0.1, radius_m: 0.1, swing_rad: 0.0, swing_half_width_rad: 0.5 }],
     };
     for (name, ik, fx) in [

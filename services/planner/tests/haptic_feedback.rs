@@ -8,7 +8,8 @@ use common::{PHI, command, frame_at, frame_at_joints, joints_at};
 use henre_force::{ForceParams, WrenchPoint};
 use henre_machine::{CylinderId, Machine};
 use henre_planner::{
-    ControllerChoice, CouplingTarget, FixtureConfig, ObjectFixture, Planner, PlannerConfig, ShapingConfig, TrenchFixture,
+    ControllerChoice, CouplingTarget, FixtureConfig, ObjectFixture, Planner, PlannerConfig, ShapingConfig,
+    TrenchFixture,
 };
 use henre_shared_types::{SensorFrame, ShapingController, constraint_bits, haptic_flags};
 
@@ -118,8 +119,10 @@ fn controller_is_selected_per_command_or_pinned_by_config() {
     let m = Machine::jd47();
     let q = joints_at(&m, 1.9, 0.4, PHI);
     let f = frame_with_wrench(&m, &q, [0.0, -2000.0, 0.0], 1);
-    let cfg =
-        PlannerConfig { shaping: ShapingConfig { controller: ControllerChoice::Off, ..Default::default() }, ..Default::default() };
+    let cfg = PlannerConfig {
+        shaping: ShapingConfig { controller: ControllerChoice::Off, ..Default::default() },
+        ..Default::default()
+    };
     let mut p = Planner::new(&cfg, &m).unwrap();
     let mut h = command([0.0, 1.9, 0.4, PHI], [0.0, 0.0, -0.1, 0.0], true, 1);
     h.controller = ShapingController::Half as u32;

@@ -54,7 +54,13 @@ fn step_allocates_nothing() {
                     swing_rad: 0.0,
                     swing_half_width_rad: 0.5,
                 }),
-                objects: vec![ObjectFixture { r_m: 2.4, z_m: 0.0, radius_m: 0.2, swing_rad: 0.0, swing_half_width_rad: 0.5 }],
+                objects: vec![ObjectFixture {
+                    r_m: 2.4,
+                    z_m: 0.0,
+                    radius_m: 0.2,
+                    swing_rad: 0.0,
+                    swing_half_width_rad: 0.5,
+                }],
             },
             ..PlannerConfig::default()
         };
@@ -77,7 +83,7 @@ fn step_allocates_nothing() {
             }
             h.controller = (k % 3) as u32; // off, half, full
             if k % 2 == 0 {
-                h.flags |= haptic_flags::FORCE_FEEDFORWARD;
+                h.flags |= haptic_flags::FORCE_FEEDFORWARD | haptic_flags::PASSIVITY;
             }
             h.task_position[2] -= 0.3e-3 * k as f64; // down through the trench fixture
             let frame = if k % 900 == 11 { &bad } else { &f };
