@@ -10,6 +10,8 @@
 //! cylinder command equals the chain's on every tick: its observer *is* the chain's.
 
 use henre_closed_loop::{ClosedLoop, LoopConfig, SourceCommand};
+use henre_haptic::device::{DeviceSample, buttons};
+use henre_haptic::{HapticConfig, HapticInterface};
 use henre_machine::{ControlPoint, Machine, TaskPose};
 use henre_planner::Planner;
 use henre_shared_types::{HapticCommand, MotionMode, SampleHeader, ServiceId, ShapingController, haptic_flags};
@@ -37,6 +39,8 @@ const WALL_N_M: f64 = 2.0e6;
 #[derive(Debug)]
 struct Contact {
     min_energy_j: f64,
+    /// The haptic side's observer (interface runs only).
+    haptic_min_energy_j: f64,
     late_pp_n: f64,
     late_mean_n: f64,
     losses: u32,
@@ -44,23 +48,39 @@ struct Contact {
     mismatches: u32,
 }
 
-fn simulate(passivity: bool, feedforward: bool, ramp_s: f64, t_end_s: f64) -> Contact {
+fn ev(n: &str, d: f64) -> f64 {
+    std::env::var(n).ok().and_then(|v| v.parse().ok()).unwrap_or(d)
+}
+
+/// `iface`: Some(α) runs the hand through the real `HapticInterface` (β1 with share α, the
+/// planner's β2 with 1 − α); None: the hand drives the command directly (β2 only).
+fn simulate(passivity: bool, feedforward: bool, ramp_s: f64, iface_alpha: Option<f64>, t_end_s: f64) -> Contact {
     let m = Machine::jd47();
     let (phi, r0, z0) = (1.2, 2.2, 0.4);
     let q0 = m.constrained_inverse(&TaskPose::new(0.0, r0, z0, phi), ControlPoint::Proximal).unwrap().joints;
     let mut plant = PlantConfig::with_fidelity(Fidelity::Hifi);
     plant.initial.actuators = Some(m.actuators_from_joints(&q0));
     let mut cfg = LoopConfig { plant, ..LoopConfig::default() };
-    cfg.planner.passivity.beta2_max = 1e-2;
+    cfg.planner.passivity.beta2_max = ev("B2", 1e-2);
+    if ev("EE", 0.0) > 0.0 {
+        cfg.planner.passivity.port = henre_planner::PassivityPort::EndEffector;
+    }
+    if let Some(a) = iface_alpha {
+        cfg.planner.passivity.human_share = a;
+    }
+    let mut hcfg = HapticConfig { force_feedforward: feedforward, ..Default::default() };
+    hcfg.passivity.enabled = passivity;
+    hcfg.passivity.human_share = iface_alpha.unwrap_or(1.0);
+    let mut iface = HapticInterface::new(&hcfg).unwrap();
     let mut cl = ClosedLoop::new(&cfg, &m, 1).unwrap();
     let mut shadow = Planner::new(&cfg.planner, &m).unwrap();
     let tip_r0 = m.forward(&q0, ControlPoint::Distal).r;
-    let mut env = Wall { wall_m: tip_r0 + 0.05, k_n_m: WALL_N_M, force_n: 0.0 };
+    let mut env = Wall { wall_m: tip_r0 + 0.05, k_n_m: ev("KW", WALL_N_M), force_n: 0.0 };
     // the hand, in device units: 0.3 kg, 600 N/m, lightly damped, aiming 1 cm (25 cm at the bucket) past the wall
     let (s_v, s_f) = (25.0, 1.0e4);
-    let (m_h, k_hand) = (0.3f64, 600.0f64);
-    let b_hand = 2.0 * 0.25 * (k_hand * m_h).sqrt();
-    let goal = 0.3 / s_v;
+    let (m_h, k_hand) = (ev("MH", 0.3f64), ev("KH", 600.0f64));
+    let b_hand = 2.0 * ev("ZH", 0.25) * (k_hand * m_h).sqrt();
+    let goal = ev("GOAL", 0.3) / s_v;
     let (mut p, mut v) = (0.0f64, 0.0f64);
     let mut flags = haptic_flags::ENGAGED;
     if feedforward {
@@ -77,22 +97,42 @@ fn simulate(passivity: bool, feedforward: bool, ramp_s: f64, t_end_s: f64) -> Co
         let mut cmd = |t: f64, f: &henre_shared_types::SensorFrame, fb: &henre_shared_types::HapticFeedback| {
             // 1 s disengaged for the plant to settle under gravity, then the hand grips
             let engaged = t >= SETTLE_S;
-            if engaged {
-                // the hand feels the coupling force (backhoe N along r → device N)
-                let f_dev = fb.coupling_force[1] / s_f;
-                let aim = goal * ((t - SETTLE_S) / ramp_s).min(1.0);
-                let a = (k_hand * (aim - p) - b_hand * v + f_dev) / m_h;
-                v += a * 1e-3;
-                p += v * 1e-3;
-            }
-            let h = HapticCommand {
-                header: SampleHeader::new(ServiceId::Haptic),
-                task_position: [0.0, r0 + s_v * p, z0, phi],
-                task_velocity: [0.0, s_v * v, 0.0, 0.0],
-                mode: MotionMode::Position as u32,
-                flags: if engaged { flags } else { 0 },
-                controller: ShapingController::Off as u32,
-                ..HapticCommand::default()
+            let aim = goal * ((t - SETTLE_S) / ramp_s.max(1e-9)).clamp(0.0, 1.0);
+            let h = if iface_alpha.is_some() {
+                iface.offer_feedback(fb, t);
+                let sample = DeviceSample {
+                    pose: [0.0, 0.0, -p, 0.0],
+                    velocity: [0.0, 0.0, -v, 0.0],
+                    buttons: if engaged { buttons::ENGAGE } else { 0 },
+                    valid: true,
+                    task_space: false,
+                };
+                let out = iface.step(&sample, t);
+                if engaged {
+                    // the device pushes along −z = +r
+                    let f_dev = -out.display.force_n[2];
+                    let a = (k_hand * (aim - p) - b_hand * v + f_dev) / m_h;
+                    v += a * 1e-3;
+                    p += v * 1e-3;
+                }
+                HapticCommand { controller: ShapingController::Off as u32, ..out.command }
+            } else {
+                if engaged {
+                    // the hand feels the coupling force (backhoe N along r → device N)
+                    let f_dev = fb.coupling_force[1] / s_f;
+                    let a = (k_hand * (aim - p) - b_hand * v + f_dev) / m_h;
+                    v += a * 1e-3;
+                    p += v * 1e-3;
+                }
+                HapticCommand {
+                    header: SampleHeader::new(ServiceId::Haptic),
+                    task_position: [0.0, r0 + s_v * p, z0, phi],
+                    task_velocity: [0.0, s_v * v, 0.0, 0.0],
+                    mode: MotionMode::Position as u32,
+                    flags: if engaged { flags } else { 0 },
+                    controller: ShapingController::Off as u32,
+                    ..HapticCommand::default()
+                }
             };
             shadow_out = Some(shadow.step(f, &h).0);
             SourceCommand::Task(h)
@@ -103,10 +143,16 @@ fn simulate(passivity: bool, feedforward: bool, ramp_s: f64, t_end_s: f64) -> Co
         {
             mismatches += 1;
         }
-        if std::env::var("DIAG").is_ok() && s.tick % 100 == 0 {
+        if std::env::var("DIAG").is_ok()
+            && passivity
+            && ramp_s == 0.0
+            && s.time_s > 0.99
+            && s.time_s < 1.25
+            && s.tick % 5 == 0
+        {
             let tr = shadow.trace();
             eprintln!(
-                "t {:.1} F {:.0} V {:.1} W {:.1} b2 {:.2e} dv {:?} act {} x_h {:.3}",
+                "t {:.3} F {:.0} V {:.1} W {:.1} b2 {:.2e} dv {:?} act {} x_h {:.3}",
                 s.time_s,
                 env.force_n,
                 tr.passivity_energy_j,
@@ -137,6 +183,7 @@ fn simulate(passivity: bool, feedforward: bool, ramp_s: f64, t_end_s: f64) -> Co
     let min = late.iter().cloned().fold(f64::INFINITY, f64::min);
     Contact {
         min_energy_j: shadow.passivity().min_energy_j(),
+        haptic_min_energy_j: iface.observer().min_energy_j(),
         late_pp_n: max - min,
         late_mean_n: late.iter().sum::<f64>() / late.len() as f64,
         losses,
@@ -157,10 +204,21 @@ fn simulate(passivity: bool, feedforward: bool, ramp_s: f64, t_end_s: f64) -> Co
 /// ("off → oscillates/grows, on → V_s ≥ −ε") is therefore not met in the real chain yet; the
 /// 1-DOF stand-in test in services/haptic/tests/passivity.rs shows it.
 #[test]
+#[ignore]
+fn scan() {
+    let ramp = ev("RAMP", 0.5);
+    let a = ev("ALPHA", -1.0);
+    let a = (a >= 0.0).then_some(a);
+    let off = simulate(false, true, ramp, a, 8.0);
+    let on = simulate(true, true, ramp, a, 8.0);
+    eprintln!("SCAN off {off:?}\nSCAN on  {on:?}");
+}
+
+#[test]
 fn planner_beta2_acts_on_a_stiff_wall_with_feedforward() {
-    let off = simulate(false, true, 0.0, 8.0);
-    let on = simulate(true, true, 0.0, 8.0);
-    let gentle = simulate(false, true, 2.0, 8.0);
+    let off = simulate(false, true, 0.0, None, 8.0);
+    let on = simulate(true, true, 0.0, None, 8.0);
+    let gentle = simulate(false, true, 2.0, None, 8.0);
     eprintln!("off:    {off:?}");
     eprintln!("on:     {on:?}");
     eprintln!("gentle: {gentle:?}");

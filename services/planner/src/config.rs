@@ -86,6 +86,10 @@ pub struct EnvPassivityConfig {
     /// Share of the friction estimate credited by the cylinder port. Range [0, 1]; default 0
     /// (conservative: all friction counted as power into the environment).
     pub friction_credit: f64,
+    /// α: the share of a deficit the haptic side dissipates with β1 (its own
+    /// `passivity.human_share`); the planner applies β2 for the rest, 1 − α, and books the α
+    /// part as dissipated by the handle. Range [0, 1]; default 0 (the planner takes it all).
+    pub human_share: f64,
 }
 
 impl Default for EnvPassivityConfig {
@@ -96,18 +100,20 @@ impl Default for EnvPassivityConfig {
             beta2_max: 1e-3,
             min_force_n: 1.0,
             friction_credit: 0.0,
+            human_share: 0.0,
         }
     }
 }
 
 impl EnvPassivityConfig {
-    /// The observer's settings: all of a deficit at the environment port (α = 0, β1 ≡ 0).
+    /// The observer's settings: (1 − α) of a deficit at the environment port; the α part is
+    /// booked as the haptic side's β1 (computed, never applied here).
     pub fn observer_config(&self) -> henre_haptic::passivity::PassivityConfig {
         henre_haptic::passivity::PassivityConfig {
             enabled: false,
             initial_energy_j: self.initial_energy_j,
-            human_share: 0.0,
-            beta1_max: 0.0,
+            human_share: self.human_share,
+            beta1_max: if self.human_share > 0.0 { 1e7 } else { 0.0 },
             beta2_max: self.beta2_max,
             min_velocity_m_s: 1e-4,
             min_force_n: self.min_force_n,
@@ -349,6 +355,7 @@ impl PlannerConfig {
                     "initial_energy_j" => "passivity.initial_energy_j",
                     "beta2_max" => "passivity.beta2_max",
                     "min_force_n" => "passivity.min_force_n",
+                    "human_share" => "passivity.human_share",
                     _ => "passivity",
                 },
                 value,
