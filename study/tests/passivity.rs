@@ -1,15 +1,17 @@
-//! Environment-port passivity (§7.5) in the real chain: a hand on the handle (device-unit mass /
-//! grip, scaled by s_v = 25, s_f = 10 000) pushes the bucket through planner → supervisor →
+//! Environment-port passivity (§7.5) in the real chain: a hand (device units: 0.3 kg, a soft
+//! lightly damped grip) holds the handle of the real `HapticInterface` (mapping s_v = 25,
+//! s_f = 10 000, display saturation, observer + β1), which drives planner → supervisor →
 //! valve-io gate → hifi plant into a stiff wall; the planner adds the direct force term
-//! (Eq. 7.5, from the pressure estimate) to the coupling. With the passivity controller off the
-//! planner's energy observer goes negative and the contact bounces; with PASSIVITY (+
-//! FORCE_FEEDFORWARD) set, β2 reduces the rod speeds, V_s stays ≥ −ε and the contact is held.
+//! (Eq. 7.5, from the pressure estimate) to the coupling. Passivity off: both energy observers
+//! go negative and the contact bounces. On (PASSIVITY + FORCE_FEEDFORWARD, α = 0.5): β1 on the
+//! handle and the planner's β2 on the rod speeds share the deficit; V_s ≥ −ε on both sides and
+//! the contact is held. Without the interface (`iface_alpha = None`) the hand drives the
+//! command directly and only β2 acts.
 //!
 //! The chain's planner is not reachable from outside `ClosedLoop`, so the test runs a shadow
 //! `Planner` with the same config on the same sensor frames and commands and asserts that its
 //! cylinder command equals the chain's on every tick: its observer *is* the chain's.
 
-use henre_closed_loop::{ClosedLoop, LoopConfig, SourceCommand};
 use henre_haptic::device::{DeviceSample, buttons};
 use henre_haptic::{HapticConfig, HapticInterface};
 use henre_machine::{ControlPoint, Machine, TaskPose};
@@ -55,14 +57,49 @@ fn ev(n: &str, d: f64) -> f64 {
 /// `iface`: Some(α) runs the hand through the real `HapticInterface` (β1 with share α, the
 /// planner's β2 with 1 − α); None: the hand drives the command directly (β2 only).
 fn simulate(passivity: bool, feedforward: bool, ramp_s: f64, iface_alpha: Option<f64>, t_end_s: f64) -> Contact {
+    let p = Params {
+        k_hand: ev("KH", 600.0),
+        zeta: ev("ZH", 0.25),
+        m_hand: ev("MH", 0.3),
+        wall_n_m: ev("KW", WALL_N_M),
+        goal_m: ev("GOAL", 0.3),
+        beta2_max: ev("B2", 1e-2),
+        end_effector: ev("EE", 0.0) > 0.0,
+    };
+    run(&p, passivity, feedforward, ramp_s, iface_alpha, t_end_s)
+}
+
+fn simulate_with(passivity: bool, alpha: Option<f64>, k_hand: f64, zeta: f64, wall_n_m: f64, ramp_s: f64) -> Contact {
+    let p = Params { k_hand, zeta, m_hand: 0.3, wall_n_m, goal_m: 0.3, beta2_max: 1e-2, end_effector: false };
+    run(&p, passivity, true, ramp_s, alpha, 8.0)
+}
+
+struct Params {
+    k_hand: f64,
+    zeta: f64,
+    m_hand: f64,
+    wall_n_m: f64,
+    goal_m: f64,
+    beta2_max: f64,
+    end_effector: bool,
+}
+
+fn run(
+    prm: &Params,
+    passivity: bool,
+    feedforward: bool,
+    ramp_s: f64,
+    iface_alpha: Option<f64>,
+    t_end_s: f64,
+) -> Contact {
     let m = Machine::jd47();
     let (phi, r0, z0) = (1.2, 2.2, 0.4);
     let q0 = m.constrained_inverse(&TaskPose::new(0.0, r0, z0, phi), ControlPoint::Proximal).unwrap().joints;
     let mut plant = PlantConfig::with_fidelity(Fidelity::Hifi);
     plant.initial.actuators = Some(m.actuators_from_joints(&q0));
     let mut cfg = LoopConfig { plant, ..LoopConfig::default() };
-    cfg.planner.passivity.beta2_max = ev("B2", 1e-2);
-    if ev("EE", 0.0) > 0.0 {
+    cfg.planner.passivity.beta2_max = prm.beta2_max;
+    if prm.end_effector {
         cfg.planner.passivity.port = henre_planner::PassivityPort::EndEffector;
     }
     if let Some(a) = iface_alpha {
@@ -75,12 +112,12 @@ fn simulate(passivity: bool, feedforward: bool, ramp_s: f64, iface_alpha: Option
     let mut cl = ClosedLoop::new(&cfg, &m, 1).unwrap();
     let mut shadow = Planner::new(&cfg.planner, &m).unwrap();
     let tip_r0 = m.forward(&q0, ControlPoint::Distal).r;
-    let mut env = Wall { wall_m: tip_r0 + 0.05, k_n_m: ev("KW", WALL_N_M), force_n: 0.0 };
+    let mut env = Wall { wall_m: tip_r0 + 0.05, k_n_m: prm.wall_n_m, force_n: 0.0 };
     // the hand, in device units: 0.3 kg, 600 N/m, lightly damped, aiming 1 cm (25 cm at the bucket) past the wall
     let (s_v, s_f) = (25.0, 1.0e4);
-    let (m_h, k_hand) = (ev("MH", 0.3f64), ev("KH", 600.0f64));
-    let b_hand = 2.0 * ev("ZH", 0.25) * (k_hand * m_h).sqrt();
-    let goal = ev("GOAL", 0.3) / s_v;
+    let (m_h, k_hand) = (prm.m_hand, prm.k_hand);
+    let b_hand = 2.0 * prm.zeta * (k_hand * m_h).sqrt();
+    let goal = prm.goal_m / s_v;
     let (mut p, mut v) = (0.0f64, 0.0f64);
     let mut flags = haptic_flags::ENGAGED;
     if feedforward {
@@ -143,26 +180,6 @@ fn simulate(passivity: bool, feedforward: bool, ramp_s: f64, iface_alpha: Option
         {
             mismatches += 1;
         }
-        if std::env::var("DIAG").is_ok()
-            && passivity
-            && ramp_s == 0.0
-            && s.time_s > 0.99
-            && s.time_s < 1.25
-            && s.tick % 5 == 0
-        {
-            let tr = shadow.trace();
-            eprintln!(
-                "t {:.3} F {:.0} V {:.1} W {:.1} b2 {:.2e} dv {:?} act {} x_h {:.3}",
-                s.time_s,
-                env.force_n,
-                tr.passivity_energy_j,
-                tr.passivity_observed_j,
-                tr.beta2,
-                tr.passivity_dv,
-                tr.passivity_active,
-                r0 + s_v * p
-            );
-        }
         if shadow.trace().beta2 > 0.0 {
             damped += 1;
         }
@@ -192,17 +209,48 @@ fn simulate(passivity: bool, feedforward: bool, ramp_s: f64, iface_alpha: Option
     }
 }
 
-/// What the real chain shows today (measured, see docs/haptic-feedback.md): a hand that grabs
-/// the handle and rushes it 30 cm (bucket units) ahead drives the planner's observer negative
-/// with the controller off; with PASSIVITY the planner's β2 acts (damped cycles > 0) and the
-/// minimum V_s is higher, but NOT ≥ −ε: the deficit arises at the engagement transient, where
-/// the cylinder port counts the machine's acceleration as power into the environment and β2
-/// is bounded by the rod-speed saturation. With the controller off the wall contact does not
-/// bounce (no contact loss, 3.3 kN peak-to-peak in the last second): the lagging hydraulics and
-/// the coupling saturation keep it bounded; with it on there is one contact loss. With a
-/// 2 s approach the exchange is passive even without the controller. The criterion
-/// ("off → oscillates/grows, on → V_s ≥ −ε") is therefore not met in the real chain yet; the
-/// 1-DOF stand-in test in services/haptic/tests/passivity.rs shows it.
+/// The case of the tests (scan others with the ignored `scan` test and the env variables
+/// KH, ZH, MH, KW, GOAL, RAMP, ALPHA, B2, EE): a soft, lightly damped grip (200 N/m, ζ = 0.05)
+/// ramping its aim 30 cm (bucket units) past a 3 MN/m wall in 0.5 s.
+fn case(passivity: bool, alpha: Option<f64>) -> Contact {
+    simulate_with(passivity, alpha, 200.0, 0.05, 3.0e6, 0.5)
+}
+
+#[test]
+fn feedforward_on_a_stiff_wall_real_interface_and_planner_share_the_damping() {
+    let off = case(false, Some(0.5));
+    let on = case(true, Some(0.5));
+    eprintln!("off: {off:?}");
+    eprintln!("on:  {on:?}");
+    assert_eq!((off.mismatches, on.mismatches), (0, 0), "the shadow planner is the chain's");
+    // off: both observers go negative and the contact bounces
+    assert!(off.haptic_min_energy_j < -100.0 && off.min_energy_j < -100.0, "{off:?}");
+    assert!(off.losses >= 5 && off.late_pp_n > 2000.0, "contact oscillates: {off:?}");
+    // on: β1 on the handle (α = 0.5) and β2 in the planner (1 − α); V_s ≥ −ε on both sides
+    assert!(on.damped_cycles > 0, "the planner's β2 acted: {on:?}");
+    assert!(on.haptic_min_energy_j >= -5.0 && on.min_energy_j >= -5.0, "V_s ≥ −ε: {on:?}");
+    assert!(on.losses <= 1, "at most the first impact bounces: {on:?}");
+    assert!(on.late_pp_n < 0.1 * off.late_pp_n && on.late_pp_n < 500.0, "settled: {on:?}");
+    assert!(on.late_mean_n > 1000.0, "still pushing on the wall: {on:?}");
+}
+
+/// Documented limit: in the real chain the environment port alone (α = 0: β2 only, no β1)
+/// does not settle this contact — the rod-speed reductions follow the oscillating cylinder
+/// forces and the deficit arises while the handle is pushed back by the direct force term;
+/// the human port alone (α = 1) does.
+#[test]
+fn beta2_alone_does_not_settle_the_contact_beta1_alone_does() {
+    let b2 = case(true, Some(0.0));
+    let b1 = case(true, Some(1.0));
+    eprintln!("β2 only: {b2:?}");
+    eprintln!("β1 only: {b1:?}");
+    assert!(b2.damped_cycles > 0 && b2.losses >= 3, "{b2:?}");
+    assert!(b1.losses <= 1 && b1.late_pp_n < 500.0 && b1.haptic_min_energy_j >= -5.0, "{b1:?}");
+}
+
+/// Exploration (not a check): `KH=200 ZH=0.05 KW=3e6 RAMP=0.5 ALPHA=0.5 cargo test -p henre-study
+/// --test passivity scan -- --ignored --nocapture` prints off / on for any hand, wall and split
+/// (ALPHA unset: the hand drives the command directly, no interface, β2 only).
 #[test]
 #[ignore]
 fn scan() {
@@ -212,21 +260,4 @@ fn scan() {
     let off = simulate(false, true, ramp, a, 8.0);
     let on = simulate(true, true, ramp, a, 8.0);
     eprintln!("SCAN off {off:?}\nSCAN on  {on:?}");
-}
-
-#[test]
-fn planner_beta2_acts_on_a_stiff_wall_with_feedforward() {
-    let off = simulate(false, true, 0.0, None, 8.0);
-    let on = simulate(true, true, 0.0, None, 8.0);
-    let gentle = simulate(false, true, 2.0, None, 8.0);
-    eprintln!("off:    {off:?}");
-    eprintln!("on:     {on:?}");
-    eprintln!("gentle: {gentle:?}");
-    assert_eq!((off.mismatches, on.mismatches), (0, 0), "the shadow planner is the chain's");
-    assert!(off.min_energy_j < -100.0, "observer negative without the controller: {off:?}");
-    assert_eq!(off.damped_cycles, 0);
-    assert!(on.damped_cycles > 0, "{on:?}");
-    assert!(on.min_energy_j > off.min_energy_j, "β2 raises the minimum V_s: {on:?} vs {off:?}");
-    assert!(on.late_mean_n > 1000.0 && off.late_mean_n > 1000.0, "both hold the wall: {on:?} {off:?}");
-    assert!(gentle.min_energy_j > -1.0, "a gentle approach is passive: {gentle:?}");
 }
