@@ -12,6 +12,7 @@
 //! `Planner` with the same config on the same sensor frames and commands and asserts that its
 //! cylinder command equals the chain's on every tick: its observer *is* the chain's.
 
+use henre_closed_loop::{ClosedLoop, LoopConfig, SourceCommand};
 use henre_haptic::device::{DeviceSample, buttons};
 use henre_haptic::{HapticConfig, HapticInterface};
 use henre_machine::{ControlPoint, Machine, TaskPose};
