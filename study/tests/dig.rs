@@ -39,7 +39,8 @@ fn one_pass_per_controller_is_seeded_and_shaping_yields() {
 
 /// Tables 7.4–7.6 ordering over twenty seeds (≈ 2 min): all object peaks, digging peaks and
 /// productivity half < full < off. (The largest object peak is not asserted: with the operator
-/// of this build full and off come out within 2 % of each other, see docs/haptic-feedback.md.)
+/// of this build full comes out 7 % above off, see docs/haptic-feedback.md; all peaks: full and
+/// off within 0.05 %.)
 #[test]
 #[ignore]
 fn study_orders_half_full_off() {
