@@ -364,3 +364,53 @@ fn load_cell_source_uses_the_load_cell_when_valid_else_the_estimate() {
     let (_, fb) = p.step(&f, &command(x, [0.0; 4], true, 2));
     assert_eq!(fb.bucket_force, p.trace().force_estimate);
 }
+
+/// §7.5 in the planner: the bucket keeps moving out against a 5 kN tip force (work on the
+/// environment, P′_e ≈ −1 kW) while the handle is still (P′_h = 0): the observer goes negative.
+/// β2 acts only with PASSIVITY + FORCE_FEEDFORWARD: it reduces the rod speeds along the port
+/// forces (a dissipation) and keeps V_s ≥ −ε; otherwise the command is unchanged.
+fn pushing_run(flags: u32) -> (Planner, Vec<henre_shared_types::CylinderCommand>) {
+    let m = Machine::jd47();
+    let mut p = Planner::new(&PlannerConfig::default(), &m).unwrap();
+    let mut out = Vec::new();
+    for k in 0..200u64 {
+        let r = 1.9 + 0.2e-3 * k as f64;
+        let q = joints_at(&m, r, 0.4, PHI);
+        let f = frame_with_wrench(&m, &q, [5000.0, 0.0, 0.0], k + 1);
+        let mut h = command([0.0, 1.95, 0.4, PHI], [0.0; 4], true, k + 1);
+        h.flags |= flags;
+        out.push(p.step(&f, &h).0);
+    }
+    (p, out)
+}
+
+#[test]
+fn planner_beta2_dissipates_the_environment_port_deficit_only_when_asked() {
+    let ff = haptic_flags::FORCE_FEEDFORWARD;
+    let both = ff | haptic_flags::PASSIVITY;
+    let (off, c_off) = pushing_run(ff);
+    let (on, c_on) = pushing_run(both);
+    let (pas_only, c_pas) = pushing_run(haptic_flags::PASSIVITY);
+    // off: the observer watches and goes negative (≈ −1 kW for ≈ 0.2 s, after the rate filter)
+    assert!(off.passivity().min_energy_j() < -50.0, "{}", off.passivity().min_energy_j());
+    assert_eq!(off.trace().beta2, 0.0);
+    assert!(!off.trace().passivity_active);
+    // PASSIVITY without the direct force term: no damping, same command as off
+    assert_eq!(pas_only.trace().beta2, 0.0);
+    assert!(c_pas.iter().zip(&c_off).all(|(a, b)| a.velocity == b.velocity));
+    // on: β2 > 0, V_s ≥ −ε, and the reduction is a dissipation along the port forces
+    assert!(on.trace().passivity_active && on.trace().beta2 > 0.0, "{:?}", on.trace());
+    assert!(on.passivity().min_energy_j() >= -1e-6, "{}", on.passivity().min_energy_j());
+    assert!(on.passivity().dissipated_j() > 50.0);
+    let est = on.estimator().trace();
+    let dv = on.trace().passivity_dv;
+    let work: f64 = (1..4).map(|i| dv[i] * (est.hydraulic_force_n[i] - est.gravity_force_n[i])).sum();
+    assert!(work < 0.0, "dv {dv:?}");
+    let last = c_on.len() - 1;
+    for i in 1..4 {
+        assert!((c_on[last].velocity[i] - c_off[last].velocity[i] - dv[i]).abs() < 1e-12);
+        assert!(c_on[last].velocity[i].abs() <= on.config().max_actuator_speed[i]);
+    }
+    // the swing is never touched, the positions are not changed by β2
+    assert!(c_on.iter().zip(&c_off).all(|(a, b)| a.velocity[0] == b.velocity[0] && a.position == b.position));
+}
