@@ -60,7 +60,12 @@ pub struct ClosedView {
     pub summary: String,
 }
 
-fn run_one(trace: &Trace, opts: &DiagnoseOptions, effects: &Effects, machine: &Machine) -> Result<Vec<[f64; 4]>, GapError> {
+fn run_one(
+    trace: &Trace,
+    opts: &DiagnoseOptions,
+    effects: &Effects,
+    machine: &Machine,
+) -> Result<Vec<[f64; 4]>, GapError> {
     let reference = trace.reference.as_ref().ok_or_else(|| GapError::Input("no reference columns".into()))?;
     let mut plant = sim_config(&opts.sim, effects);
     plant.initial.actuators = Some(trace.sensors[0].position);
@@ -108,8 +113,7 @@ pub fn closed_view(
     };
     let (rb, ra) = (rms(&before), rms(&aft));
     let names = ["swing (mrad)", "boom (mm)", "stick (mm)", "bucket (mm)"];
-    let rows: Vec<String> =
-        (0..4).map(|i| format!("{}: {:.1} → {:.1}", names[i], 1e3 * rb[i], 1e3 * ra[i])).collect();
+    let rows: Vec<String> = (0..4).map(|i| format!("{}: {:.1} → {:.1}", names[i], 1e3 * rb[i], 1e3 * ra[i])).collect();
     let summary = format!(
         "The logged references through the same supervisor into the simulator, from the first measured pose, no re-initialisation. RMS position error, simulator as given → with the chosen effects: {}.",
         rows.join("; ")

@@ -223,7 +223,8 @@ pub fn channel_value(f: &SensorFrame, rates: &[f64; 4], c: usize) -> f64 {
 pub fn load(path: &Path, machine: &Machine) -> Result<Trace, GapError> {
     let is_mcap = path.extension().is_some_and(|e| e.eq_ignore_ascii_case("mcap"));
     let log = if is_mcap {
-        let recs = henre_runlog::mcap::read_file(path).map_err(|e| GapError::Log(format!("{}: {e}", path.display())))?;
+        let recs =
+            henre_runlog::mcap::read_file(path).map_err(|e| GapError::Log(format!("{}: {e}", path.display())))?;
         let tmp = std::env::temp_dir().join(format!("henre-gap-{}-{}.csv", std::process::id(), unique()));
         henre_runlog::mcap::export_csv(&recs, &tmp, henre_sim_plant::TICK_S)
             .map_err(|e| GapError::Log(format!("{}: {e}", path.display())))?;
@@ -274,14 +275,16 @@ pub fn from_log(log: &RunLog, machine: &Machine) -> Result<Trace, GapError> {
                 absent.join(", ")
             ));
         } else {
-            notes.push("no work-port pressures in the log: the diagnosis is restricted to the measured channels".into());
+            notes
+                .push("no work-port pressures in the log: the diagnosis is restricted to the measured channels".into());
         }
         for m in measured.iter_mut().take(16).skip(8) {
             *m = false;
         }
     }
     if !has("p_s_pa") {
-        notes.push("no supply pressure p_s_pa in the log: P_s is not compared and the low-P_s regime is unknown".into());
+        notes
+            .push("no supply pressure p_s_pa in the log: P_s is not compared and the low-P_s regime is unknown".into());
         measured[16] = false;
     }
     if !has("q_pump_m3s") {
@@ -429,11 +432,8 @@ pub fn from_log(log: &RunLog, machine: &Machine) -> Result<Trace, GapError> {
             }
             None => (-std::f64::consts::PI, std::f64::consts::PI),
         };
-        let outside = sensors
-            .iter()
-            .zip(&ok)
-            .filter(|(f, o)| **o && !(f.position[i] >= lo && f.position[i] <= hi))
-            .count();
+        let outside =
+            sensors.iter().zip(&ok).filter(|(f, o)| **o && !(f.position[i] >= lo && f.position[i] <= hi)).count();
         if outside * 2 > n {
             return Err(GapError::Input(format!(
                 "`{col}` is outside [{lo:.3}, {hi:.3}] in {outside} of {n} rows: wrong units or another machine file?"
@@ -453,13 +453,25 @@ pub fn from_log(log: &RunLog, machine: &Machine) -> Result<Trace, GapError> {
         }
     }
     let rates = differentiate(&t, &sensors, &ok);
-    let ref_cols = ["y_d1_rad", "y_d2_m", "y_d3_m", "y_d4_m", "v_d1_rad_s", "v_d2_m_s", "v_d3_m_s", "v_d4_m_s", "mode1"];
-    let reference = if ref_cols.iter().all(|c| has(c)) {
-        Some(log.records.iter().map(|r| r.reference).collect())
-    } else {
-        None
-    };
-    Ok(Trace { t, tick, inputs, sensors, rates, gamma, soil, object, reference, ok, measured, rate_hz: 1.0 / dt, notes })
+    let ref_cols =
+        ["y_d1_rad", "y_d2_m", "y_d3_m", "y_d4_m", "v_d1_rad_s", "v_d2_m_s", "v_d3_m_s", "v_d4_m_s", "mode1"];
+    let reference =
+        if ref_cols.iter().all(|c| has(c)) { Some(log.records.iter().map(|r| r.reference).collect()) } else { None };
+    Ok(Trace {
+        t,
+        tick,
+        inputs,
+        sensors,
+        rates,
+        gamma,
+        soil,
+        object,
+        reference,
+        ok,
+        measured,
+        rate_hz: 1.0 / dt,
+        notes,
+    })
 }
 
 /// Half-span of the velocity stencil (s): wide enough that sensor noise and a 12-bit position

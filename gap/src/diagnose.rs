@@ -19,8 +19,9 @@
 //! `explained` if at least one effect was added and the held-out NRMSE shrank by at least
 //! `explained_shrink` (default 25 %: the rest is typically the floor of sensor noise and
 //! quantisation, NRMSE ≈ 0.03–0.05 on the synthetic logs); otherwise `unexplained`, with the location. After the first
-//! round only the `later_rounds_top` (6) candidates with the best held-out result of round 1 are
-//! refitted (speed; an effect that does nothing alone rarely matters in a pair).
+//! round only the `later_rounds_top` (6) candidates with the best held-out result of round 1,
+//! and those whose round-1 fit lowered the training objective by ≥ 1 %, are refitted (speed; an
+//! effect that does not even fit the training data alone rarely matters in a pair).
 
 use std::collections::BTreeMap;
 
@@ -603,7 +604,7 @@ pub fn diagnose(data: &Data, machine: &Machine, opts: &DiagnoseOptions) -> Resul
     let hold0 = base.residual(&data.hold, &hold_ws, &scales);
     let nrmse0 = hold0.nrmse(&scales);
     let train0 = base.residual(&data.train, &subsample(&data.train, &train_ws, opts.train_budget_s), &scales);
-    let _ = train0;
+    let train0_j = train0.objective(&scales);
     // greedy forward selection
     let mut current = opts.sim_effects;
     let mut cur_hold = hold0.clone();
@@ -659,7 +660,15 @@ pub fn diagnose(data: &Data, machine: &Machine, opts: &DiagnoseOptions) -> Resul
                 .collect();
             r1.sort_by(|a, b| a.1.total_cmp(&b.1));
             let top: Vec<EffectId> = r1.iter().take(opts.later_rounds_top).map(|r| r.0).collect();
-            remaining.retain(|id| top.contains(id));
+            // … and every candidate whose fit lowered the training objective by ≥ 1 %: an
+            // effect masked by a stronger one (a spool delay under a flow-gain error) can make
+            // the held-out data worse alone and still be the missing second effect.
+            let improved: Vec<EffectId> = rows
+                .iter()
+                .filter(|r| r.round == 1 && r.train_nrmse.powi(2) < 0.99 * train0_j)
+                .filter_map(|r| EffectId::from_name(&r.name))
+                .collect();
+            remaining.retain(|id| top.contains(id) || improved.contains(id));
         }
         let Some((id, eff, hold, hn, _)) = best else { break };
         chosen.push(ChosenEffect {

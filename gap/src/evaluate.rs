@@ -113,7 +113,13 @@ pub fn draw_case(seed: u64, k: usize) -> (CaseKind, Effects, u64) {
 }
 
 /// Runs one case in `dir` (scratch).
-pub fn run_case(k: usize, seed: u64, machine: &Machine, opts: &DiagnoseOptions, dir: &Path) -> Result<CaseResult, GapError> {
+pub fn run_case(
+    k: usize,
+    seed: u64,
+    machine: &Machine,
+    opts: &DiagnoseOptions,
+    dir: &Path,
+) -> Result<CaseResult, GapError> {
     let start = std::time::Instant::now();
     let (kind, effects, case_seed) = draw_case(seed, k);
     let cdir = dir.join(format!("case-{k:03}"));
@@ -214,7 +220,8 @@ pub fn evaluate_range(
             continue;
         }
         let t = r.truth.first().cloned().unwrap_or_else(|| "none".into());
-        let f = if r.verdict == Verdict::Explained { r.found.first().cloned() } else { None }.unwrap_or_else(|| "none".into());
+        let f = if r.verdict == Verdict::Explained { r.found.first().cloned() } else { None }
+            .unwrap_or_else(|| "none".into());
         *confusion.entry(t).or_default().entry(f).or_default() += 1;
     }
     Ok(Evaluation {

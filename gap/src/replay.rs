@@ -7,7 +7,12 @@
 
 use henre_machine::Machine;
 use henre_shared_types::{PlantInputs, SensorFrame};
-use henre_sim_plant::{Effects, MeasuredState, NoEnvironment, Plant, PlantConfig};
+use henre_sim_plant::spool::DELAY_CAPACITY;
+use henre_sim_plant::{EffectId, Effects, MeasuredState, NoEnvironment, Plant, PlantConfig};
+
+/// Ticks of logged commands put into the spool delay lines at each reset (≥ the longest
+/// delay plus PWM hold `spool_delay` can fit: 50 ms + 100 ms).
+pub const HISTORY_TICKS: usize = 160;
 
 use crate::GapError;
 use crate::data::{N_CHANNELS, Trace, channel_value, differentiate};
@@ -137,7 +142,18 @@ pub fn sim_config(base: &PlantConfig, effects: &Effects) -> PlantConfig {
 impl Replayer {
     pub fn new(base: &PlantConfig, effects: &Effects, machine: &Machine) -> Result<Self, GapError> {
         let plant = Plant::new(&sim_config(base, effects), machine, 0).map_err(|e| GapError::Sim(e.to_string()))?;
-        Ok(Self { plant, offset_ticks: 0, settle_s: SETTLE_S, pressure_tolerance_s: PRESSURE_TOLERANCE_S, capture: None, spool_ss: 0.0, sim: Vec::new(), meas: Vec::new(), times: Vec::new(), ones: Vec::new() })
+        Ok(Self {
+            plant,
+            offset_ticks: 0,
+            settle_s: SETTLE_S,
+            pressure_tolerance_s: PRESSURE_TOLERANCE_S,
+            capture: None,
+            spool_ss: 0.0,
+            sim: Vec::new(),
+            meas: Vec::new(),
+            times: Vec::new(),
+            ones: Vec::new(),
+        })
     }
 
     pub fn set_effects(&mut self, effects: &Effects) -> Result<(), GapError> {
@@ -172,14 +188,73 @@ impl Replayer {
         trace.inputs[row]
     }
 
+    /// After a reset the plant's spool delay lines hold the current command only (as in steady
+    /// state), while the real valve is still acting on the commands of the last delay interval:
+    /// each window would start with a spool that runs ahead of the data for one delay (12.5 ms
+    /// nominal, up to ~60 ms with `spool_delay`), which taints every fit of a delay. The lines
+    /// are filled from the logged commands of the [`HISTORY_TICKS`] ticks before the window
+    /// start (through the PWM sample-and-hold when `spool_delay` is on, sampling at the log-absolute
+    /// instants k / f_PWM). The measured spool position and rate stay as reset.
+    fn fill_command_history(&mut self, trace: &Trace, a: usize, off: i64) {
+        let eff = *self.plant.effects();
+        let pwm_hz = if eff.is_on(EffectId::SpoolDelay) {
+            eff.param(EffectId::SpoolDelay, "pwm_hz").unwrap_or(0.0)
+        } else {
+            0.0
+        };
+        let mut st = self.plant.state();
+        let n_end = trace.tick[a] as i64;
+        let h = HISTORY_TICKS as i64;
+        let valves = &self.plant.machine().valves;
+        let mut held = [f64::NAN; 4];
+        let mut next = [0.0; 4];
+        // the PWM samples at log-absolute instants k / pwm_hz (one phase for the whole log, as
+        // on the machine; a plant started at the log's t = 0 samples exactly there), so the
+        // emulation starts at the last sample instant before the history
+        let dt = henre_sim_plant::TICK_S;
+        let n0 = if pwm_hz > 0.0 {
+            let k0 = (((n_end - h).max(0) as f64) * dt * pwm_hz).floor();
+            ((k0 / (pwm_hz * dt) + 1e-9).floor() as i64 + 1).min(n_end - h + 1)
+        } else {
+            n_end - h + 1
+        };
+        let mut row = Self::row_for_tick(trace, n0 - off, a);
+        for n in n0..=n_end {
+            row = Self::row_for_tick(trace, n - off, row);
+            let inp = &trace.inputs[row];
+            let fill = n > n_end - h;
+            for i in 0..4 {
+                let v = inp.spool_voltage[i];
+                let cmd = if inp.enable == 1 && v.is_finite() { valves[i].spool_from_voltage(v) } else { 0.0 };
+                let x = if pwm_hz > 0.0 {
+                    next[i] -= dt;
+                    if next[i] <= 1e-12 {
+                        held[i] = cmd;
+                        next[i] += 1.0 / pwm_hz;
+                    }
+                    held[i]
+                } else {
+                    cmd
+                };
+                if fill {
+                    let sp = &mut st.spools[i];
+                    sp.head = (sp.head + 1) % DELAY_CAPACITY;
+                    sp.line[sp.head] = x;
+                }
+            }
+        }
+        if pwm_hz > 0.0 {
+            for i in 0..4 {
+                st.spools[i].held_m = held[i];
+                st.spools[i].next_sample_s = next[i].max(0.0);
+            }
+        }
+        self.plant.set_state(&st);
+    }
+
     /// Replays one window; `sink(row, residual)` gets sim − measurement per channel (NaN where
     /// not measured) for rows `a+1..=b`. Returns false if the reset failed (window skipped).
-    pub fn run_window(
-        &mut self,
-        trace: &Trace,
-        w: Window,
-        sink: &mut dyn FnMut(usize, &[f64; N_CHANNELS]),
-    ) -> bool {
+    pub fn run_window(&mut self, trace: &Trace, w: Window, sink: &mut dyn FnMut(usize, &[f64; N_CHANNELS])) -> bool {
         let off = self.offset_ticks;
         let first_input_row = Self::row_for_tick(trace, trace.tick[w.a] as i64 - off, w.a);
         let m = MeasuredState {
@@ -190,6 +265,7 @@ impl Replayer {
         if self.plant.reset_to(&m).is_err() {
             return false;
         }
+        self.fill_command_history(trace, w.a, off);
         self.sim.clear();
         self.meas.clear();
         self.times.clear();

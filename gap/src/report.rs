@@ -120,8 +120,15 @@ pub fn write(
         .collect();
     let ov = dir.join("overlay_heldout.png");
     if !panels.is_empty() {
-        panels_png(&ov, &format!("Held-out data ({}) — multiple shooting, {} s windows", data.hold_name, opts.window_s), "time (s)", &panels, 1100, 230)
-            .map_err(plot_err)?;
+        panels_png(
+            &ov,
+            &format!("Held-out data ({}) — multiple shooting, {} s windows", data.hold_name, opts.window_s),
+            "time (s)",
+            &panels,
+            1100,
+            230,
+        )
+        .map_err(plot_err)?;
         files.push(ov);
     }
     // shrink per effect
@@ -148,8 +155,16 @@ pub fn write(
         let cx: Vec<f64> = (0..r1.len()).map(|i| i as f64).collect();
         let cy: Vec<f64> = r1.iter().map(|r| 100.0 * r.heldout_shrink.max(-1.0)).collect();
         let cp = dir.join("candidates.png");
-        xy_png(&cp, "Held-out shrink of each candidate alone (round 1, registry order)", "candidate #", "%", &[Series::points("shrink", &cx, &cy)], (800, 400), false)
-            .map_err(plot_err)?;
+        xy_png(
+            &cp,
+            "Held-out shrink of each candidate alone (round 1, registry order)",
+            "candidate #",
+            "%",
+            &[Series::points("shrink", &cx, &cy)],
+            (800, 400),
+            false,
+        )
+        .map_err(plot_err)?;
         files.push(cp);
     }
     if let Some(cv) = closed {
@@ -161,10 +176,19 @@ pub fn write(
     let mut md = String::new();
     let _ = writeln!(md, "# Sim-to-real gap diagnosis\n");
     let _ = writeln!(md, "- simulator: `{}`; shooting window {} s", d.details.sim, d.details.window_s);
-    let _ = writeln!(md, "- training: {} ({} windows); held out: {} ({} windows)", d.details.train, d.details.train_windows, d.details.heldout, d.details.heldout_windows);
+    let _ = writeln!(
+        md,
+        "- training: {} ({} windows); held out: {} ({} windows)",
+        d.details.train, d.details.train_windows, d.details.heldout, d.details.heldout_windows
+    );
     let _ = writeln!(md, "- measured channels: {}", d.details.measured_channels.join(", "));
     if let Some(o) = d.details.time_offset_estimated_s {
-        let _ = writeln!(md, "- command → measurement offset: best shift {:.0} ms, applied {:.0} ms", 1e3 * o, 1e3 * d.details.time_offset_s);
+        let _ = writeln!(
+            md,
+            "- command → measurement offset: best shift {:.0} ms, applied {:.0} ms",
+            1e3 * o,
+            1e3 * d.details.time_offset_s
+        );
     }
     for n in &d.details.notes {
         let _ = writeln!(md, "- note: {n}");
@@ -174,13 +198,24 @@ pub fn write(
     for (c, g, s) in &d.details.ranking {
         let _ = writeln!(md, "| {c} | {g} | {:.1} % |", 100.0 * s);
     }
-    let _ = writeln!(md, "\nNRMSE per channel kind (simulator as given): {}", d.details.kind_nrmse.iter().map(|(k, v)| format!("{k} {v:.3}")).collect::<Vec<_>>().join(", "));
+    let _ = writeln!(
+        md,
+        "\nNRMSE per channel kind (simulator as given): {}",
+        d.details.kind_nrmse.iter().map(|(k, v)| format!("{k} {v:.3}")).collect::<Vec<_>>().join(", ")
+    );
     let _ = writeln!(md, "\n![residual map](residual_map.png)\n");
     let _ = writeln!(md, "## Which, and how far\n");
-    let _ = writeln!(md, "Verdict: **{}** — held-out NRMSE {:.4} → {:.4} ({:.0} % shrink).\n", match d.verdict {
-        crate::Verdict::Explained => "explained",
-        crate::Verdict::Unexplained => "unexplained",
-    }, d.heldout_nrmse_before, d.heldout_nrmse_after, 100.0 * (1.0 - d.heldout_nrmse_after / d.heldout_nrmse_before));
+    let _ = writeln!(
+        md,
+        "Verdict: **{}** — held-out NRMSE {:.4} → {:.4} ({:.0} % shrink).\n",
+        match d.verdict {
+            crate::Verdict::Explained => "explained",
+            crate::Verdict::Unexplained => "unexplained",
+        },
+        d.heldout_nrmse_before,
+        d.heldout_nrmse_after,
+        100.0 * (1.0 - d.heldout_nrmse_after / d.heldout_nrmse_before)
+    );
     let _ = writeln!(md, "Criterion: {}.\n", d.details.criterion);
     let _ = writeln!(md, "| step | held-out NRMSE | cumulative shrink |\n|---|---|---|");
     for (n, v, s) in &d.details.cumulative {
@@ -192,13 +227,23 @@ pub fn write(
         let _ = writeln!(md, "| `{}` | {} | {:.1} % |", e.name, p.join(", "), 100.0 * e.heldout_shrink);
     }
     let _ = writeln!(md, "\n![shrink](shrink.png)\n\n![overlay](overlay_heldout.png)\n");
-    let _ = writeln!(md, "### Every candidate\n\n| round | candidate | fitted | train NRMSE | held-out NRMSE | shrink | gain | t | significant |\n|---|---|---|---|---|---|---|---|---|");
+    let _ = writeln!(
+        md,
+        "### Every candidate\n\n| round | candidate | fitted | train NRMSE | held-out NRMSE | shrink | gain | t | significant |\n|---|---|---|---|---|---|---|---|---|"
+    );
     for r in &d.details.candidates {
         let p: Vec<String> = r.params.iter().map(|(k, v)| format!("{k}={v:.3e}")).collect();
         let _ = writeln!(
             md,
             "| {} | `{}` | {} | {:.4} | {:.4} | {:+.1} % | {:+.3} | {:.1} | {} |",
-            r.round, r.name, p.join(" "), r.train_nrmse, r.heldout_nrmse, 100.0 * r.heldout_shrink, r.gain, r.t_stat,
+            r.round,
+            r.name,
+            p.join(" "),
+            r.train_nrmse,
+            r.heldout_nrmse,
+            100.0 * r.heldout_shrink,
+            r.gain,
+            r.t_stat,
             if r.significant { "yes" } else { "no" }
         );
     }

@@ -20,7 +20,8 @@ fn deadband_case() -> &'static (PathBuf, PathBuf) {
     CASE.get_or_init(|| {
         let mut e = Effects::none();
         e.apply_spec("deadband=width_scale:2.2;offset_m:0.0006").unwrap();
-        let out = henre_gap::synth::synth(&e, true, &Machine::jd47(), 5, ("excite-a", "excite-b"), &dir("deadband")).unwrap();
+        let out =
+            henre_gap::synth::synth(&e, true, &Machine::jd47(), 5, ("excite-a", "excite-b"), &dir("deadband")).unwrap();
         (out.real, out.holdout)
     })
 }
@@ -72,11 +73,18 @@ fn rewrite(src: &Path, dst: &Path, step: usize, drop: &[&str], shift_rows: usize
     let header: Vec<&str> = lines.next().unwrap().split(',').collect();
     let keep: Vec<usize> = (0..header.len()).filter(|&i| !drop.iter().any(|d| header[i].starts_with(d))).collect();
     let rows: Vec<Vec<&str>> = lines.map(|l| l.split(',').collect()).collect();
-    let sensor = |name: &str| !name.starts_with("time") && !name.starts_with("v_in") && !name.starts_with("v_p") && !name.starts_with("pump") && name != "enable";
+    let sensor = |name: &str| {
+        !name.starts_with("time")
+            && !name.starts_with("v_in")
+            && !name.starts_with("v_p")
+            && !name.starts_with("pump")
+            && name != "enable"
+    };
     let mut out = keep.iter().map(|&i| header[i]).collect::<Vec<_>>().join(",");
     out.push('\n');
     for k in (0..rows.len().saturating_sub(shift_rows)).step_by(step) {
-        let line: Vec<&str> = keep.iter().map(|&i| if sensor(header[i]) { rows[k + shift_rows][i] } else { rows[k][i] }).collect();
+        let line: Vec<&str> =
+            keep.iter().map(|&i| if sensor(header[i]) { rows[k + shift_rows][i] } else { rows[k][i] }).collect();
         out += &line.join(",");
         out.push('\n');
     }
@@ -112,12 +120,16 @@ fn a_logging_offset_is_estimated_and_removed() {
         let text = std::fs::read_to_string(p).unwrap();
         let mut lines: Vec<String> = text.lines().map(String::from).collect();
         let header: Vec<String> = lines[0].split(',').map(String::from).collect();
-        let cmd: Vec<bool> = header.iter().map(|c| c.starts_with("v_in") || c == "v_p_v" || c == "pump_speed_frac" || c == "enable" || c == "time_s").collect();
+        let cmd: Vec<bool> = header
+            .iter()
+            .map(|c| c.starts_with("v_in") || c == "v_p_v" || c == "pump_speed_frac" || c == "enable" || c == "time_s")
+            .collect();
         let rows: Vec<Vec<String>> = lines[1..].iter().map(|l| l.split(',').map(String::from).collect()).collect();
         let n = rows.len();
         for k in 0..n {
             let src = k.saturating_sub(80);
-            let row: Vec<String> = (0..header.len()).map(|i| if cmd[i] { rows[k][i].clone() } else { rows[src][i].clone() }).collect();
+            let row: Vec<String> =
+                (0..header.len()).map(|i| if cmd[i] { rows[k][i].clone() } else { rows[src][i].clone() }).collect();
             lines[k + 1] = row.join(",");
         }
         std::fs::write(p, lines.join("\n") + "\n").unwrap();
@@ -205,7 +217,15 @@ fn small_blind_evaluation() {
     assert_eq!(ev.single_effect_accuracy, 1.0, "{:#?}", ev.results);
     assert!(ev.median_heldout_shrink > 0.5, "{:#?}", ev.results);
     let json = serde_json::to_value(&ev).unwrap();
-    for k in ["cases", "single_effect_accuracy", "pair_accuracy", "location_accuracy", "median_heldout_shrink", "null_correct_rate", "wall_seconds"] {
+    for k in [
+        "cases",
+        "single_effect_accuracy",
+        "pair_accuracy",
+        "location_accuracy",
+        "median_heldout_shrink",
+        "null_correct_rate",
+        "wall_seconds",
+    ] {
         assert!(json.get(k).is_some(), "{k}");
     }
 }
