@@ -265,3 +265,31 @@ fn an_mcap_recording_reads_like_its_csv() {
         assert_eq!(from_mcap.tick[k], from_csv.tick[k]);
     }
 }
+
+#[test]
+fn a_replay_with_the_true_spool_delay_matches_its_noise_free_log() {
+    // The spool delay lines are filled from the logged commands at every reset (PWM at
+    // log-absolute instants): the true model then reproduces a delayed valve's log, spools
+    // included, instead of acting on each window's first command one delay early.
+    let m = Machine::jd47();
+    let mut e = Effects::none();
+    e.apply_spec("spool_delay=pwm_hz:31;delay_s:0.032").unwrap();
+    let out = henre_gap::synth::synth(&e, false, &m, 11, ("excite-a", "excite-b"), &dir("spool-delay")).unwrap();
+    let tr = load(&out.real, &m).unwrap();
+    let scales = tr.scales();
+    let ws = henre_gap::replay::windows(&tr, 0.5, 0, tr.len());
+    let ws = &ws[..ws.len().min(16)];
+    let sim = DiagnoseOptions::default().sim;
+    let mut truth = henre_gap::replay::Replayer::new(&sim, &e, &m).unwrap();
+    let mut nominal = henre_gap::replay::Replayer::new(&sim, &Effects::none(), &m).unwrap();
+    let rt = truth.residual(&tr, ws, &scales);
+    let rn = nominal.residual(&tr, ws, &scales);
+    let (jt, jn) = (rt.nrmse(&scales), rn.nrmse(&scales));
+    // measured: 0.002 vs 0.093 with the history fill, 0.020 without it
+    assert!(jt < 0.05 * jn, "true model NRMSE {jt} vs nominal {jn}");
+    let ct = rt.channel_nrmse(&scales);
+    let cn = rn.channel_nrmse(&scales);
+    for c in 18..22 {
+        assert!(ct[c] < 0.2 * cn[c], "spool channel {c}: true {} vs nominal {}", ct[c], cn[c]);
+    }
+}
