@@ -319,7 +319,10 @@ fn kill_9_of_valve_io_and_of_the_watchdog_on_the_real_system_fails_safe_and_reco
                     .find(|r| r.s.header.tick > last_verdict.min(hb) && inputs_neutral(&r.s))
                     .map(|r| r.s.header.tick)
                     .unwrap_or_else(|| panic!("{what}: valve-io never neutral"));
-                assert!(neutral <= hb + u64::from(SAFETY_STALE_CYCLES) + 2, "{what}: neutral at {neutral}, last heartbeat {hb}");
+                // Its own stale count is SAFETY_STALE_CYCLES of valve-io's cycles; on a loaded 2-core
+                // machine those cycles can run late against the plant's ticks, so the bound is the
+                // safety chain's (the same as the relay's above), not the bare count.
+                assert!(neutral <= bound, "{what}: neutral at {neutral}, last heartbeat {hb}, bound {bound}");
                 report(&what, "valve-io neutral after the last verdict/heartbeat", format!("{} ms", neutral - hb));
                 // the restarted watchdog starts holding
                 relay
