@@ -2,32 +2,18 @@
 //! global allocator around 1000 ticks of the reduced and the hifi plant, in free air and
 //! against a wall. One test in this binary so no other test allocates meanwhile.
 
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::sync::atomic::{AtomicUsize, Ordering};
-
 use henre_machine::Machine;
 use henre_shared_types::PlantInputs;
 use henre_sim_plant::{Environment, Fidelity, NoEnvironment, Plant, PlantConfig, StiffWall};
 
-struct Counting;
-
-static ALLOCATIONS: AtomicUsize = AtomicUsize::new(0);
-
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
-        unsafe { System.alloc(layout) }
-    }
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        unsafe { System.dealloc(ptr, layout) }
-    }
-}
+use henre_alloc_counter::allocations_during;
 
 #[global_allocator]
-static GLOBAL: Counting = Counting;
+static GLOBAL: henre_alloc_counter::CountingAllocator = henre_alloc_counter::CountingAllocator;
 
 #[test]
 fn step_does_not_allocate() {
+    assert!(henre_alloc_counter::counter_works());
     let m = Machine::jd47();
     let sched = henre_sim_plant::scenario::lookup("multi-step", &m).unwrap();
     let inputs: Vec<PlantInputs> = (0..1000).map(|k| sched.at(k as f64 * 1e-3)).collect();
@@ -37,12 +23,12 @@ fn step_does_not_allocate() {
         let mut wall = StiffWall::wall(pose.r + 0.02);
         let mut free = NoEnvironment;
         for env in [&mut free as &mut dyn Environment, &mut wall] {
-            let before = ALLOCATIONS.load(Ordering::Relaxed);
             let mut acc = 0.0;
-            for i in &inputs {
-                acc += p.step(i, true, env).0.position[1];
-            }
-            let n = ALLOCATIONS.load(Ordering::Relaxed) - before;
+            let n = allocations_during(|| {
+                for i in &inputs {
+                    acc += p.step(i, true, env).0.position[1];
+                }
+            });
             assert!(acc.is_finite());
             assert_eq!(n, 0, "{fid:?}: {n} allocations in 1000 steps");
         }

@@ -1,34 +1,12 @@
 //! The per-step path allocates nothing: a counting global allocator around a whole dig cycle
 //! (in soil, shear, fill, object contact, episodes ending, dumping, spilling, bad input).
 
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::cell::Cell;
-use std::sync::atomic::{AtomicUsize, Ordering};
-
 use henre_soil::{BuriedPlaneConfig, Soil, SoilConfig, TipKinematics};
 
-struct Counting;
-static ALLOCS: AtomicUsize = AtomicUsize::new(0);
-
-thread_local! {
-    // Only the test's own thread is counted (the harness's threads allocate as they please).
-    static COUNTING: Cell<bool> = const { Cell::new(false) };
-}
-
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, l: Layout) -> *mut u8 {
-        if COUNTING.with(|c| c.get()) {
-            ALLOCS.fetch_add(1, Ordering::Relaxed);
-        }
-        unsafe { System.alloc(l) }
-    }
-    unsafe fn dealloc(&self, p: *mut u8, l: Layout) {
-        unsafe { System.dealloc(p, l) }
-    }
-}
+use henre_alloc_counter::allocations_during;
 
 #[global_allocator]
-static GLOBAL: Counting = Counting;
+static GLOBAL: henre_alloc_counter::CountingAllocator = henre_alloc_counter::CountingAllocator;
 
 #[test]
 fn step_does_not_allocate() {
@@ -54,16 +32,15 @@ fn step_does_not_allocate() {
     }
     let mut bad = tips[10];
     bad.pose[2] = f64::NAN;
-    let before = ALLOCS.load(Ordering::Relaxed);
-    COUNTING.with(|c| c.set(true));
+    assert!(henre_alloc_counter::counter_works());
     let mut sum = 0.0;
-    for tip in &tips {
-        sum += soil.step(tip, 1e-3).total().f_z_n;
-    }
-    sum += soil.step(&bad, 1e-3).total().f_z_n;
-    COUNTING.with(|c| c.set(false));
-    let after = ALLOCS.load(Ordering::Relaxed);
+    let n = allocations_during(|| {
+        for tip in &tips {
+            sum += soil.step(tip, 1e-3).total().f_z_n;
+        }
+        sum += soil.step(&bad, 1e-3).total().f_z_n;
+    });
     assert!(sum.is_finite());
     assert!(soil.object_stats(0).unwrap().episodes >= 1 && soil.pile_m3() > 0.0 && soil.shear_count() > 0);
-    assert_eq!(after - before, 0, "Soil::step allocated");
+    assert_eq!(n, 0, "Soil::step allocated {n} times");
 }

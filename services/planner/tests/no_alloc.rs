@@ -3,41 +3,15 @@
 
 mod common;
 
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::cell::Cell;
-
 use common::{PHI, command, frame_at};
 use henre_machine::Machine;
 use henre_planner::{FixtureConfig, IkMethod, ObjectFixture, Planner, PlannerConfig, TrenchFixture};
 use henre_shared_types::{MotionMode, haptic_flags};
 
-struct Counting;
-
-thread_local! {
-    static ARMED: Cell<bool> = const { Cell::new(false) };
-    static COUNT: Cell<u64> = const { Cell::new(0) };
-}
-
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        if ARMED.with(|a| a.get()) {
-            COUNT.with(|c| c.set(c.get() + 1));
-        }
-        unsafe { System.alloc(layout) }
-    }
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        unsafe { System.dealloc(ptr, layout) }
-    }
-    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        if ARMED.with(|a| a.get()) {
-            COUNT.with(|c| c.set(c.get() + 1));
-        }
-        unsafe { System.realloc(ptr, layout, new_size) }
-    }
-}
+use henre_alloc_counter::allocations_during;
 
 #[global_allocator]
-static GLOBAL: Counting = Counting;
+static GLOBAL: henre_alloc_counter::CountingAllocator = henre_alloc_counter::CountingAllocator;
 
 #[test]
 fn step_allocates_nothing() {
@@ -71,28 +45,28 @@ fn step_allocates_nothing() {
         let mut bad = f;
         bad.position[1] = f64::NAN;
         let mut out = 0.0;
-        ARMED.with(|a| a.set(true));
-        for k in 0..3000u64 {
-            let r = 1.9 + 1e-3 * k as f64 * 0.4; // runs out of the workspace at the end
-            let mut h = command([0.0, r, 0.4, PHI], [0.0, 0.4, 0.0, 0.0], k > 10, k + 1);
-            if k % 500 == 7 {
-                h.mode = MotionMode::Rate as u32;
+        let n = allocations_during(|| {
+            for k in 0..3000u64 {
+                let r = 1.9 + 1e-3 * k as f64 * 0.4; // runs out of the workspace at the end
+                let mut h = command([0.0, r, 0.4, PHI], [0.0, 0.4, 0.0, 0.0], k > 10, k + 1);
+                if k % 500 == 7 {
+                    h.mode = MotionMode::Rate as u32;
+                }
+                if k % 700 == 9 {
+                    h.task_velocity[2] = f64::NAN;
+                }
+                h.controller = (k % 3) as u32; // off, half, full
+                if k % 2 == 0 {
+                    h.flags |= haptic_flags::FORCE_FEEDFORWARD | haptic_flags::PASSIVITY;
+                }
+                h.task_position[2] -= 0.3e-3 * k as f64; // down through the trench fixture
+                let frame = if k % 900 == 11 { &bad } else { &f };
+                let (c, fb) = p.step(frame, &h);
+                out += c.position[1] + fb.coupling_force[1];
             }
-            if k % 700 == 9 {
-                h.task_velocity[2] = f64::NAN;
-            }
-            h.controller = (k % 3) as u32; // off, half, full
-            if k % 2 == 0 {
-                h.flags |= haptic_flags::FORCE_FEEDFORWARD | haptic_flags::PASSIVITY;
-            }
-            h.task_position[2] -= 0.3e-3 * k as f64; // down through the trench fixture
-            let frame = if k % 900 == 11 { &bad } else { &f };
-            let (c, fb) = p.step(frame, &h);
-            out += c.position[1] + fb.coupling_force[1];
-        }
-        ARMED.with(|a| a.set(false));
+        });
         assert!(out.is_finite());
-        assert_eq!(COUNT.with(|c| c.get()), 0, "{ik:?}: allocations in Planner::step");
+        assert_eq!(n, 0, "{ik:?}: {n} allocations in Planner::step");
         assert!(p.faults().total() > 0, "fault paths were exercised");
         assert!(p.trace().estimate_valid || p.estimator().faults().total() == 0);
     }
