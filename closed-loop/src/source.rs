@@ -46,13 +46,9 @@ pub trait CommandSource {
     }
 }
 
-/// Minimum-jerk profile: s, ds/dτ for τ ∈ [0, 1] (clamped).
-#[inline]
-pub fn min_jerk(tau: f64) -> (f64, f64) {
-    let t = tau.clamp(0.0, 1.0);
-    let t2 = t * t;
-    (t2 * t * (10.0 - 15.0 * t + 6.0 * t2), 30.0 * t2 * (1.0 - 2.0 * t + t2))
-}
+/// Minimum-jerk profile s(τ) = 10τ³ − 15τ⁴ + 6τ⁵ and ds/dτ: the one the haptic service's
+/// scripted paths use.
+pub use henre_haptic::paths::min_jerk;
 
 /// One leg of a task-space path in the r–z plane.
 #[derive(Clone, Copy, Debug, PartialEq)]
