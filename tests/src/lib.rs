@@ -201,7 +201,7 @@ impl Harness {
         let names = |v: &[ServiceId]| v.iter().map(|s| format!("{:?}", s.name())).collect::<Vec<_>>().join(", ");
         let text = format!(
             "[deployment]\nname = \"test-{tag}\"\nprefix = \"{p}\"\nclock = \"{clock}\"\nservices = [{svc}]\n\
-             lockstep_stall_ms = 200\n\n[timing.watchdog]\nspin_us = 0\n\n\
+             lockstep_stall_ms = 3000\n\n[timing.watchdog]\nspin_us = 0\n\n\
              [watchdog]\nrequired = [{req}]\nheartbeat_deadline_ms = {HEARTBEAT_DEADLINE_MS}\noutput_deadline_ms = {HEARTBEAT_DEADLINE_MS}\nsettle_ms = {SETTLE_MS}\ncleanup_period_ms = 100\n\n\
              [valve-io]\nbackend = \"sim\"\nstale_cycles = {STALE_CYCLES}\nsafety_stale_cycles = {SAFETY_STALE_CYCLES}\n\n\
              [sim-plant]\nsafety_stale_cycles = {SAFETY_STALE_CYCLES}\n{extra}",

@@ -48,7 +48,17 @@ fn lockstep_runs_are_deterministic_and_faster_than_real_time() -> anyhow::Result
         .filter_map(|r| if let Recorded::Heartbeat(h) = r { Some(h.deadline_misses) } else { None })
         .max()
         .unwrap_or(0);
-    assert_eq!(stalls, 0, "no lockstep stalls");
+    assert_eq!(stalls, 0, "no lockstep stalls in run A");
+    // A stall (a peer silent for `lockstep_stall_ms` of wall time) lets the others proceed
+    // without it: the one way a lockstep run may depend on the machine. Say so if run B had one.
+    let pb = dir.join("b.mcap");
+    std::fs::write(&pb, &b)?;
+    let stalls_b: u64 = read_file(&pb)?
+        .iter()
+        .filter_map(|r| if let Recorded::Heartbeat(h) = r { Some(h.deadline_misses) } else { None })
+        .max()
+        .unwrap_or(0);
+    assert_eq!(stalls_b, 0, "no lockstep stalls in run B");
     println!(
         "LOCKSTEP {TICKS} ticks: run A {:.2} s, run B {:.2} s ({:.1}× / {:.1}× real time), {} bytes, {} messages",
         ta.as_secs_f64(),
