@@ -32,6 +32,8 @@ use henre_sim_plant::soil::{BuriedPlaneConfig, Soil, SoilConfig};
 use henre_sim_plant::{Fidelity, PlantConfig};
 use serde::Serialize;
 
+pub use crate::trench_metrics::{TrenchMetrics, TrenchOutcome, TrenchTick, TrialMetrics, TrialSeries};
+
 /// Errors of a trial.
 #[derive(Debug, thiserror::Error)]
 pub enum DigError {
@@ -86,47 +88,6 @@ pub fn default_object() -> BuriedPlaneConfig {
     BuriedPlaneConfig { r_m: 2.15, depth_m: 0.25, angle_rad: 0.0, length_m: 0.4, thickness_m: 0.1 }
 }
 
-/// One trial's metrics (the `henre dig --json` contract plus details).
-#[derive(Clone, Debug, Default, Serialize)]
-pub struct TrialMetrics {
-    pub controller: String,
-    pub seed: u64,
-    pub plant: String,
-    pub duration_s: f64,
-    pub cycles_completed: u32,
-    pub object_largest_peak_n: f64,
-    pub object_all_peaks_mean_n: f64,
-    pub object_hits: u32,
-    pub digging_peak_mean_n: f64,
-    pub digging_force_mean_n: f64,
-    pub passes: u32,
-    pub removed_m3: f64,
-    pub productivity_m3_per_min: f64,
-    pub haptic_force_mean_n: f64,
-    pub detected: bool,
-    pub detection_time_s: Option<f64>,
-    pub first_contact_s: Option<f64>,
-    pub beta_rz_mean_in_soil: f64,
-    pub planner_faults: u64,
-    /// The planner's faults by kind `[sensor, command, kinematics]`.
-    pub planner_fault_kinds: [u64; 3],
-    pub wall_seconds: f64,
-}
-
-/// Per-tick series (every 10th tick) for the figure.
-#[derive(Clone, Debug, Default)]
-pub struct TrialSeries {
-    pub t: Vec<f64>,
-    pub force_true_n: Vec<f64>,
-    pub force_estimate_n: Vec<f64>,
-    pub object_force_n: Vec<f64>,
-    pub beta_rz: Vec<f64>,
-    pub beta_phi: Vec<f64>,
-    pub haptic_force_n: Vec<f64>,
-    pub tip_r: Vec<f64>,
-    pub tip_z: Vec<f64>,
-}
-
 pub fn controller_name(c: ShapingController) -> &'static str {
     match c {
         ShapingController::Off => "off",
@@ -165,15 +126,10 @@ pub fn run_trial(machine: &Machine, cfg: &TrialConfig) -> Result<(TrialMetrics, 
     let mut op = SimulatedOperator::new(&ocfg, &hc.mapping).map_err(|e| DigError::Config(e.to_string()))?;
     let capacity = soil.capacity_m3();
     let steps = (cfg.max_duration_s / henre_closed_loop::chain::PERIOD_S).round() as u64;
-    let mut series = TrialSeries::default();
-    let (mut hf_sum, mut hf_n) = (0.0, 0u64);
-    let (mut dig_sum, mut dig_n) = (0.0, 0u64);
-    let (mut beta_sum, mut beta_n) = (0.0, 0u64);
-    let mut pass_peaks: Vec<f64> = Vec::new();
-    let mut in_pass = false;
+    let mut acc = TrenchMetrics::new(cfg.keep_series);
     let mut duration = cfg.max_duration_s;
     let start = std::time::Instant::now();
-    for k in 0..steps {
+    for _ in 0..steps {
         // what the display shows: fill and the ground under the tip
         let q = cl.last().truth.joint_position;
         let tip = machine.forward(&q, ControlPoint::Distal);
@@ -192,82 +148,45 @@ pub fn run_trial(machine: &Machine, cfg: &TrialConfig) -> Result<(TrialMetrics, 
         };
         let s = *cl.step_with(&mut cmd, &mut soil);
         let tr = cl.planner.trace();
-        let f = s.truth.bucket_force[0].hypot(s.truth.bucket_force[1]);
-        let hf = (display_force[0].powi(2) + display_force[1].powi(2) + display_force[2].powi(2)).sqrt();
-        if engaged {
-            hf_sum += hf;
-            hf_n += 1;
-        }
         let phase = op.phase();
-        let digging = matches!(phase, DigPhase::Penetrate | DigPhase::Drag | DigPhase::BackOff);
-        if digging && !in_pass {
-            pass_peaks.push(0.0);
-        }
-        in_pass = digging;
-        if s.truth.soil_contact != 0 && s.truth.object_contact == 0 {
-            dig_sum += f;
-            dig_n += 1;
-            beta_sum += tr.beta[0];
-            beta_n += 1;
-            if in_pass && let Some(p) = pass_peaks.last_mut() {
-                *p = p.max(f);
-            }
-        }
-        if cfg.keep_series && k % 10 == 0 {
-            series.t.push(s.time_s);
-            series.force_true_n.push(f);
-            series.force_estimate_n.push(tr.force_estimate[0].hypot(tr.force_estimate[1]));
-            series.object_force_n.push(s.truth.object_force_n);
-            series.beta_rz.push(tr.beta[0]);
-            series.beta_phi.push(tr.beta[1]);
-            series.haptic_force_n.push(hf);
-            series.tip_r.push(tip.r);
-            series.tip_z.push(tip.z);
-        }
+        acc.push(&TrenchTick {
+            time_s: s.time_s,
+            bucket_force_rz_n: [s.truth.bucket_force[0], s.truth.bucket_force[1]],
+            soil_contact: s.truth.soil_contact != 0,
+            object_contact: s.truth.object_contact != 0,
+            object_force_n: s.truth.object_force_n,
+            beta: tr.beta,
+            force_estimate_rz_n: [tr.force_estimate[0], tr.force_estimate[1]],
+            haptic_force_n: display_force,
+            engaged,
+            phase,
+            tip_r_m: tip.r,
+            tip_z_m: tip.z,
+        });
         if phase == DigPhase::Done {
             duration = s.time_s;
             break;
         }
     }
-    let episodes: Vec<_> = soil.all_episodes().collect();
-    let largest = episodes.iter().map(|e| e.peak_force_n).fold(0.0, f64::max);
-    let all_mean = if episodes.is_empty() {
-        0.0
-    } else {
-        episodes.iter().map(|e| e.peak_force_n).sum::<f64>() / episodes.len() as f64
-    };
     let first_contact = (0..cfg.objects.len())
         .filter_map(|i| soil.object_stats(i).and_then(|s| s.first_contact_s))
         .fold(None, |a: Option<f64>, b| Some(a.map_or(b, |a| a.min(b))));
-    let passes: Vec<f64> = pass_peaks.into_iter().filter(|p| *p > 0.0).collect();
     let stats = *op.stats();
-    let removed = soil.removed_m3();
-    let m = TrialMetrics {
+    let f = cl.planner.faults();
+    let m = acc.finish(&TrenchOutcome {
         controller: controller_name(cfg.controller).into(),
         seed: cfg.seed,
         plant: cfg.fidelity.name().into(),
         duration_s: duration,
         cycles_completed: stats.cycles_completed,
-        object_largest_peak_n: largest,
-        object_all_peaks_mean_n: all_mean,
-        object_hits: episodes.len() as u32,
-        digging_peak_mean_n: if passes.is_empty() { 0.0 } else { passes.iter().sum::<f64>() / passes.len() as f64 },
-        digging_force_mean_n: if dig_n > 0 { dig_sum / dig_n as f64 } else { 0.0 },
-        passes: passes.len() as u32,
-        removed_m3: removed,
-        productivity_m3_per_min: removed / (duration / 60.0),
-        haptic_force_mean_n: if hf_n > 0 { hf_sum / hf_n as f64 } else { 0.0 },
-        detected: stats.detection.is_some(),
-        detection_time_s: stats.detection.map(|d| d.time_s),
+        episode_peaks_n: soil.all_episodes().map(|e| e.peak_force_n).collect(),
         first_contact_s: first_contact,
-        beta_rz_mean_in_soil: if beta_n > 0 { beta_sum / beta_n as f64 } else { 1.0 },
-        planner_faults: cl.planner.faults().total(),
-        planner_fault_kinds: {
-            let f = cl.planner.faults();
-            [f.sensor, f.command, f.kinematics]
-        },
+        removed_m3: soil.removed_m3(),
+        detection_time_s: stats.detection.map(|d| d.time_s),
+        planner_fault_kinds: [f.sensor, f.command, f.kinematics],
         wall_seconds: start.elapsed().as_secs_f64(),
-    };
+    });
+    let series = acc.into_series();
     Ok((m, series))
 }
 
