@@ -92,7 +92,8 @@ pub struct Panel<'a> {
     pub x_scale: Scale,
     /// Fixed x range; `None` fits the data.
     pub x_range: Option<(f64, f64)>,
-    /// Fixed y range; `None` fits the data.
+    /// The y range to show at least (e.g. a thesis figure's axis); widened to every finite data
+    /// point outside it, so a large error is never clipped. `None` fits the data.
     pub y_range: Option<(f64, f64)>,
 }
 
@@ -116,6 +117,19 @@ impl<'a> Panel<'a> {
 
 fn backend_err(path: &Path, e: impl std::fmt::Display) -> PlotError {
     PlotError::Backend { path: path.display().to_string(), message: e.to_string() }
+}
+
+/// The y range a panel shows: the requested range widened to the data (never clipping it), or the
+/// data's own range.
+fn shown_range(requested: Option<(f64, f64)>, data: Option<(f64, f64)>) -> Option<(f64, f64)> {
+    match (requested, data) {
+        (Some((lo, hi)), Some((d_lo, d_hi))) if d_lo < lo || d_hi > hi => {
+            let pad = 0.05 * (d_hi.max(hi) - d_lo.min(lo));
+            Some((if d_lo < lo { d_lo - pad } else { lo }, if d_hi > hi { d_hi + pad } else { hi }))
+        }
+        (Some(r), _) => Some(r),
+        (None, d) => d,
+    }
 }
 
 fn finite_range<'a>(values: impl Iterator<Item = &'a f64>) -> Option<(f64, f64)> {
@@ -164,11 +178,8 @@ fn draw_panel(
         }
     };
     let (x_lo, x_hi) = panel.x_range.or(fitted_x).ok_or_else(|| PlotError::Empty(panel.title.to_string()))?;
-    let (y_lo, y_hi) = match panel.y_range {
-        Some(r) => r,
-        None => finite_range(panel.series.iter().flat_map(|s| s.y.iter()))
-            .ok_or_else(|| PlotError::Empty(panel.title.to_string()))?,
-    };
+    let fitted_y = finite_range(panel.series.iter().flat_map(|s| s.y.iter()));
+    let (y_lo, y_hi) = shown_range(panel.y_range, fitted_y).ok_or_else(|| PlotError::Empty(panel.title.to_string()))?;
     let mut builder = ChartBuilder::on(area);
     builder
         .caption(panel.title, ("sans-serif", 16))
@@ -390,6 +401,21 @@ mod tests {
         heatmap_png(&h, "map", "t (s)", (0.0, 2.0), &["a", "b"], &[vec![0.0, 1.0, 2.0], vec![1.0, 0.5, 0.0]], (500, 200))
             .unwrap();
         assert!(std::fs::metadata(&h).unwrap().len() > 1000);
+    }
+
+    #[test]
+    fn a_requested_range_is_widened_to_the_data_never_clipped() {
+        // inside: the requested (thesis) range as asked
+        assert_eq!(shown_range(Some((-3.0, 3.0)), Some((-1.0, 2.0))), Some((-3.0, 3.0)));
+        // a 7.7 cm error on a ±3 cm axis: the top grows past the data, the bottom stays
+        let (lo, hi) = shown_range(Some((-3.0, 3.0)), Some((-1.0, 7.7))).unwrap();
+        assert_eq!(lo, -3.0);
+        assert!(hi > 7.7 && hi < 8.5, "{hi}");
+        let (lo, _) = shown_range(Some((0.0, 1.05)), Some((-0.2, 0.5))).unwrap();
+        assert!(lo < -0.2);
+        assert_eq!(shown_range(None, Some((1.0, 2.0))), Some((1.0, 2.0)));
+        assert_eq!(shown_range(Some((0.0, 1.0)), None), Some((0.0, 1.0)));
+        assert_eq!(shown_range(None, None), None);
     }
 
     #[test]
