@@ -2,20 +2,30 @@
 //!
 //! `henre dig --controller full|half|off --seed N [--plant hifi|reduced] [--object R,DEPTH,ANGLE,LENGTH]…
 //! [--cycles N] [--max-s S] [--skill X] [--aggressiveness X] [--coupling measured|achievable]
-//! [--study SEEDS] [--out DIR] [--no-plot] [--json]`
+//! [--in-process] [--study SEEDS] [--out DIR] [--no-plot] [--json]`
 //!
 //! The seeded simulated operator digs `--cycles` passes of a trench with buried planes
 //! (`--object` r (m), depth below the surface (m), angle (rad), length (m); repeatable; default
 //! one 0.4 m slab 0.25 m deep at r = 2.15 m) through haptic interface → planner (impedance
-//! shaping with the controller) → supervisor → valve-io gate → plant in soil. **In process**
-//! (`henre-closed-loop`, the same components as the processes, stamped as in lockstep); the
-//! multi-process variant of the contract is not wired yet.
+//! shaping with the controller) → supervisor → valve-io gate → plant in soil.
+//!
+//! By default **through the multi-process system** (`henre_study::dig_processes`): every
+//! service of the bench deployment a process, lockstep, an iceoryx2 prefix of its own, the
+//! operator in the haptic process, the soil and its objects in the sim-plant process; the run
+//! directory `--out` holds the deployment, the logs, `run.mcap` and the processes' summaries.
+//! It ends at the operator's Done or after `--max-s`; Ctrl-C stops every process. Same seed ⇒
+//! same JSON (lockstep; `lockstep_stalls` 0). `--in-process` runs the same components in this
+//! process (`henre-closed-loop`, stamped as in lockstep) — much faster; `--study` is always in
+//! process.
 //!
 //! `--json` prints one object (contract): `object_largest_peak_n`, `object_all_peaks_mean_n`,
 //! `digging_peak_mean_n`, `productivity_m3_per_min`, `haptic_force_mean_n`, `detected`, and
 //! `controller`, `seed`, `plant`, `duration_s`, `cycles_completed`, `object_hits`,
 //! `digging_force_mean_n`, `passes`, `removed_m3`, `detection_time_s`, `first_contact_s`,
-//! `beta_rz_mean_in_soil`, `planner_faults`, `wall_seconds`, `mode` (`"in-process"`), `plot`.
+//! `beta_rz_mean_in_soil`, `planner_faults`, `wall_seconds`, `mode` (`"processes"` or
+//! `"in-process"`), `plot`; through the processes also `processes` (prefix, run directory,
+//! recording, end (`done` / `max-duration`), end tick, lockstep stalls, the planner's input
+//! faults — its fault kinds are not published, `planner_fault_kinds` is zero there).
 //! The figure `<out>/trench.png` (default out/dig/<controller>-s<seed>) shows force, β and
 //! haptic force over the trench.
 
@@ -59,8 +69,9 @@ pub struct DigArgs {
     /// Coupling target of the planner: `measured` (the bucket; default) or `achievable`.
     #[arg(long, default_value = "measured")]
     pub coupling: String,
-    /// Study mode: every controller (half, full, off) × these seeds (comma list); prints the
-    /// per-controller means (Tables 7.4–7.6) instead of one trial; `--controller` is ignored.
+    /// Study mode (always in process): every controller (half, full, off) × these seeds (comma
+    /// list); prints the per-controller means (Tables 7.4–7.6) instead of one trial;
+    /// `--controller` is ignored.
     #[arg(long, value_delimiter = ',', value_name = "LIST")]
     pub study: Option<Vec<u64>>,
     #[arg(long, value_name = "DIR")]
@@ -69,6 +80,9 @@ pub struct DigArgs {
     pub no_plot: bool,
     #[arg(long)]
     pub json: bool,
+    /// Run the trench in this process (`henre-closed-loop`) instead of through the processes.
+    #[arg(long = "in-process")]
+    pub in_process: bool,
 }
 
 pub fn parse_controller(s: &str) -> anyhow::Result<ShapingController> {
@@ -129,6 +143,7 @@ pub fn run(a: DigArgs) -> anyhow::Result<()> {
         skill: a.skill,
         aggressiveness: a.aggressiveness,
         keep_series: !a.no_plot,
+        ..TrialConfig::default()
     };
     let machine = Machine::jd47();
     if let Some(seeds) = &a.study {
@@ -164,29 +179,56 @@ pub fn run(a: DigArgs) -> anyhow::Result<()> {
         }
         return Ok(());
     }
-    let (m, series) = dig::run_trial(&machine, &cfg)?;
+    let out = a.out.clone().unwrap_or_else(|| PathBuf::from(format!("out/dig/{}-s{}", a.controller, a.seed)));
+    let (m, series, processes) = if a.in_process {
+        let (m, s) = dig::run_trial(&machine, &cfg)?;
+        (m, s, None)
+    } else {
+        let stop = henre_runtime::StopFlag::new();
+        stop.install_signal_handlers().context("installing the Ctrl-C handler")?;
+        let prefix = henre_runtime::ScopedPrefix::new("dig");
+        if !a.json {
+            eprintln!("henre dig: through the processes (lockstep, prefix {}), run dir {}", prefix.as_str(), out.display());
+        }
+        let (m, s, run) = henre_study::dig_processes::run_trial_processes(&machine, &cfg, &out, prefix.as_str(), &stop)?;
+        (m, s, Some(run))
+    };
+    let mode = if processes.is_some() { "processes" } else { "in-process" };
     let mut plot = None;
     if !a.no_plot {
-        let out = a.out.unwrap_or_else(|| PathBuf::from(format!("out/dig/{}-s{}", a.controller, a.seed)));
         std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
         let p = out.join("trench.png");
-        dig::plot_trial(&p, &format!("simulated operator, controller {}, seed {}", a.controller, a.seed), &series)?;
+        let title = format!("simulated operator, controller {}, seed {} ({mode})", a.controller, a.seed);
+        dig::plot_trial(&p, &title, &series)?;
         plot = Some(p);
     }
     if a.json {
         let mut v = serde_json::to_value(&m)?;
-        v["mode"] = serde_json::json!("in-process");
+        v["mode"] = serde_json::json!(mode);
         v["plot"] = serde_json::json!(plot);
+        if let Some(r) = &processes {
+            v["processes"] = serde_json::to_value(r)?;
+        }
         println!("{v}");
         return Ok(());
     }
     println!(
-        "dig ({}, in process, {} plant, seed {}): {:.1} s, {} cycles, {} passes",
-        m.controller, m.plant, m.seed, m.duration_s, m.cycles_completed, m.passes
+        "dig ({}, {mode}, {} plant, seed {}): {:.1} s, {} cycles, {} passes, {:.1} s wall",
+        m.controller, m.plant, m.seed, m.duration_s, m.cycles_completed, m.passes, m.wall_seconds
     );
     println!("  object: largest peak {:.0} N, all peaks mean {:.0} N, {} hits, detected {}", m.object_largest_peak_n, m.object_all_peaks_mean_n, m.object_hits, m.detected);
     println!("  digging: peak mean {:.0} N, force mean {:.0} N, β(r,z) mean in soil {:.2}", m.digging_peak_mean_n, m.digging_force_mean_n, m.beta_rz_mean_in_soil);
     println!("  productivity {:.3} m³/min ({:.3} m³ removed), haptic force mean {:.2} N", m.productivity_m3_per_min, m.removed_m3, m.haptic_force_mean_n);
+    if let Some(r) = &processes {
+        println!(
+            "  processes: ended {} at tick {}, lockstep stalls {}, planner input faults {}, recording {}",
+            r.end,
+            r.end_tick,
+            r.lockstep_stalls,
+            r.planner_input_faults,
+            r.recording.display()
+        );
+    }
     if let Some(p) = plot {
         println!("  plot: {}", p.display());
     }
