@@ -3,7 +3,7 @@
 //!
 //! `cargo run -p henre-closed-loop --example explore -- SCENARIO reduced|hifi pi-lead|p-only
 //! els|hydromech|constant OUT_DIR|- [nominal] [nolim] [qmin=L/MIN] [kflow=K] [kp=K] [kq=K] [uncomp]
-//! [plant-nocomp] [eff=SPEC]` (`uncomp`: the supervisor's (Q, ΔP) → spool map; `plant-nocomp`:
+//! [plant-nocomp] [eff=SPEC] [ts=on|off]` (`uncomp`: the supervisor's (Q, ΔP) → spool map; `plant-nocomp`:
 //! sections without pressure compensators; `eff=` after `plant-nocomp`)
 //! (`DIRDBG=1` / `DIR2=1` print the direction samples). Panics on bad arguments: not a user
 //! command — `henre sim run` is.
@@ -39,6 +39,9 @@ fn main() {
         }
         if let Some(v) = a.strip_prefix("kp=") {
             sup.k_p = v.parse().unwrap();
+        }
+        if let Some(v) = a.strip_prefix("ts=") {
+            req.time_scaling = Some(v == "on");
         }
         if a == "uncomp" {
             // supervisor: (Q, ΔP) → spool through the orifice law (Fig. 4.27)
@@ -139,7 +142,7 @@ fn main() {
         best.0, best.1, best.2
     );
     println!(
-        "dir_p95 {:.2} dir_unlim {:.2} p95 {:.2} n {}; req mean {:.3} rms {:.3} MPa; dr {:.4} dz {:.4} dphi {:.4} dy {:.4?} rms_dy {:.4?} ps [{:.2} {:.2}] whole {:.2} gmin {:.3} gfrac {:.3} dir {:.3} dirref {:.3} peak {:?} rest_sc {:?} rest_err {:.5?} faults {:?} rtf {:.0}",
+        "dir_p95 {:.2} dir_unlim {:.2} p95 {:.2} n {}; req mean {:.3} rms {:.3} MPa; dr {:.4} dz {:.4} dphi {:.4} dy {:.4?} rms_dy {:.4?} ps [{:.2} {:.2}] whole {:.2} gmin {:.3} gfrac {:.3} dir {:.3} dirref {:.3} peak {:?} rest_sc {:?} rest_err {:.5?} faults {:?} rtf {:.0} sigma_min {:.3} path_ratio {:.3} sim {:.2}",
         x.p95_direction_error_rad.to_degrees(),
         x.max_direction_error_unlimited_rad.to_degrees(),
         x.p95_direction_error_unlimited_rad.to_degrees(),
@@ -162,6 +165,9 @@ fn main() {
         x.rest_spool_sign_changes,
         x.rest_max_abs_error,
         x.faults,
-        x.real_time_factor
+        x.real_time_factor,
+        x.min_time_scale,
+        x.path_time_ratio,
+        x.sim_seconds
     );
 }

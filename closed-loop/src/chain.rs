@@ -127,6 +127,8 @@ pub struct ClosedLoop {
     feedback: HapticFeedback,
     neutral_ticks: u64,
     last: TickSamples,
+    /// Whether the supervisor produced the last tick's valve command (not a dropped frame).
+    valve_fresh: bool,
 }
 
 impl ClosedLoop {
@@ -155,6 +157,7 @@ impl ClosedLoop {
             feedback: HapticFeedback { header: SampleHeader::new(ServiceId::Planner), ..HapticFeedback::default() },
             neutral_ticks: 0,
             last: TickSamples::default(),
+            valve_fresh: false,
         })
     }
 
@@ -191,7 +194,11 @@ impl ClosedLoop {
     /// One tick of the whole chain with the source's command.
     pub fn step(&mut self, source: &mut dyn CommandSource, env: &mut dyn Environment) -> &TickSamples {
         let mut cmd = |t: f64, s: &SensorFrame, fb: &HapticFeedback| source.command(t, s, fb);
-        self.step_with(&mut cmd, env)
+        self.step_with(&mut cmd, env);
+        if self.valve_fresh {
+            source.observe_valve(&self.last.valve);
+        }
+        &self.last
     }
 
     /// One tick with a command closure (what [`ClosedLoop::step`] does with a source).
@@ -304,6 +311,7 @@ impl ClosedLoop {
         self.st_inputs.stamp(&mut inputs.header, k, now, 0);
         self.next_inputs = inputs;
         self.last_safety = Some(safety);
+        self.valve_fresh = valve.is_some();
         samples.valve = valve.unwrap_or_default();
         samples.inputs = inputs;
         self.last = samples;

@@ -147,6 +147,13 @@ pub struct Metrics {
     pub rest_spool_sign_changes: [u64; 4],
     pub rest_max_abs_error: [f64; 4],
     pub rest_seconds: f64,
+    /// Path time-scaling (crate::time_scaling): the smallest σ = dτ/dt over the run, and path
+    /// time over run time at the end of the run (1 for a path played at its own pace; < 1 when
+    /// the path was slowed under the flow limiter — the errors above are then against the
+    /// slowed reference the planner was sent). NaN for sources without a path clock. Set by the
+    /// runner from [`crate::RunOutcome::path_clock`].
+    pub min_time_scale: f64,
+    pub path_time_ratio: f64,
     pub faults: LoopFaults,
 }
 
@@ -183,8 +190,11 @@ pub fn compute(samples: &[Sample], settle_s: f64, dead_band_m: [f64; 4], dt: f64
         p95_direction_error_unlimited_rad: f64::NAN,
         ps_minus_request_mean_pa: f64::NAN,
         ps_minus_request_rms_pa: f64::NAN,
+        min_time_scale: f64::NAN,
+        path_time_ratio: f64::NAN,
         ..Metrics::default()
     };
+
     let (mut n_req, mut s_req, mut s2_req) = (0u64, 0.0, 0.0);
     let (mut dir_limited, mut dir_unlimited) = (Vec::new(), Vec::new());
     let nanmax = |a: f64, b: f64| if a.is_nan() || b > a { b } else { a };

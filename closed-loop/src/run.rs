@@ -17,7 +17,10 @@ use henre_sim_plant::Environment;
 use crate::chain::{ClosedLoop, LoopConfig, LoopError, PERIOD_S};
 use crate::metrics::{self, Metrics, Sample};
 use crate::plots::{self, Figure};
-use crate::source::CommandSource;
+use crate::source::{CommandSource, TimeScaleState};
+
+/// A run without a fixed duration lasts at most this many times the source's nominal one.
+pub const MAX_EXTENSION: u64 = 4;
 
 /// Errors of a run.
 #[derive(Debug, thiserror::Error)]
@@ -57,6 +60,9 @@ pub struct RunOutcome {
     pub plots: Vec<PathBuf>,
     /// The per-tick series (for tests and studies).
     pub samples: Vec<Sample>,
+    /// The path clock per tick (σ, τ), aligned with `samples`; empty for sources without one
+    /// (cylinder-space sources).
+    pub path_clock: Vec<TimeScaleState>,
 }
 
 /// Run `source` through the chain built from `config` on `machine` with `seed`.
@@ -86,13 +92,19 @@ pub fn run(
         None => None,
     };
     let mut samples = Vec::with_capacity(steps as usize);
+    let mut path_clock = Vec::new();
     let mut record = LogRecord::nan();
     let (mut prev_valve, mut prev_cyl, mut prev_task) =
         (ValveCommand::default(), CylinderCommand::default(), [f64::NAN; 4]);
     let mut first = true;
     let valves = machine.valves;
     let start = Instant::now();
-    for _ in 0..steps {
+    // a time-scaled path may need longer than its nominal duration: run on until it has been
+    // played to its end (unless the caller fixed the duration), at most MAX_EXTENSION × longer
+    let max_steps = if options.duration_s.is_some() { steps } else { steps * MAX_EXTENSION };
+    let mut k = 0u64;
+    while k < steps || (k < max_steps && !source.complete(k as f64 * PERIOD_S)) {
+        k += 1;
         let s = *cl.step(source, env);
         if let Some(w) = writer.as_mut() {
             record.time_s = s.time_s;
@@ -115,7 +127,11 @@ pub fn run(
         prev_cyl = s.cylinder;
         prev_task = if s.through_planner { s.haptic.task_position } else { [f64::NAN; 4] };
         samples.push(sample_of(&cl, &s, source.at_rest(s.time_s), &valves));
+        if let Some(ts) = source.time_scale(s.time_s) {
+            path_clock.push(ts);
+        }
     }
+    let steps = k;
     let wall = start.elapsed().as_secs_f64();
     if let Some(w) = writer.as_mut() {
         w.flush()?;
@@ -126,6 +142,13 @@ pub fn run(
     m.wall_seconds = wall;
     m.real_time_factor = m.sim_seconds / wall.max(1e-9);
     m.faults = cl.faults();
+    if let (Some(last), Some(t_end)) = (path_clock.last(), samples.last().map(|s| s.t)) {
+        m.min_time_scale = path_clock.iter().map(|c| c.scale).fold(f64::INFINITY, f64::min);
+        m.path_time_ratio = last.path_time_s / t_end;
+    } else {
+        m.min_time_scale = f64::NAN;
+        m.path_time_ratio = f64::NAN;
+    }
     let mut plots_out = Vec::new();
     if let Some(d) = &options.out_dir {
         for f in &options.figures {
@@ -134,7 +157,7 @@ pub fn run(
             plots_out.push(p);
         }
     }
-    Ok(RunOutcome { metrics: m, log: log_path, plots: plots_out, samples })
+    Ok(RunOutcome { metrics: m, log: log_path, plots: plots_out, samples, path_clock })
 }
 
 fn sample_of(

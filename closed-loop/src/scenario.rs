@@ -40,6 +40,7 @@ use crate::chain::LoopConfig;
 use crate::plots::Figure;
 use crate::run::{RunError, RunOptions, RunOutcome, run};
 use crate::source::{CommandSource, CylinderProfile, CylinderSource, Leg, PATH_PHI_RAD, TaskPath};
+use crate::time_scaling::{TimeScaledPath, TimeScalingConfig, TimeScalingError};
 
 /// Velocity/flow controller (§4.4.4).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -149,11 +150,24 @@ pub struct ScenarioRequest {
     /// Base supervisor config (controller, regulator and scenario switches are applied on top);
     /// `None` = [`SupervisorConfig::default`].
     pub supervisor: Option<SupervisorConfig>,
+    /// Path time-scaling under the flow limiter ([`crate::time_scaling`]); `None`: the
+    /// scenario's default (on for `elbow`, `elbow-slow`, `arc`; off for the rate-mode `flow-*`
+    /// cycles, which exist to show the limiter acting). Task-path scenarios only.
+    pub time_scaling: Option<bool>,
 }
 
 impl ScenarioRequest {
     pub fn new(name: &str, fidelity: Fidelity, controller: Controller, regulator: RegulatorChoice) -> Self {
-        Self { name: name.to_string(), fidelity, controller, regulator, k_flow: None, plant: None, supervisor: None }
+        Self {
+            name: name.to_string(),
+            fidelity,
+            controller,
+            regulator,
+            k_flow: None,
+            plant: None,
+            supervisor: None,
+            time_scaling: None,
+        }
     }
 }
 
@@ -168,6 +182,10 @@ pub enum ScenarioError {
     Plant(String),
     #[error("the start pose of `{0}` is outside the workspace")]
     StartPose(String),
+    #[error("time scaling applies to task-path scenarios (elbow, elbow-slow, arc, flow-*), not `{0}`")]
+    TimeScalingNotAPath(String),
+    #[error(transparent)]
+    TimeScaling(#[from] TimeScalingError),
 }
 
 /// A built scenario: the loop config, the source and the figures.
@@ -212,6 +230,11 @@ fn actuators_at(machine: &Machine, r: f64, z: f64, name: &str) -> Result<[f64; 4
     machine.try_actuators_from_joints(&sol.joints).map_err(|_| ScenarioError::StartPose(name.to_string()))
 }
 
+/// Whether path time-scaling is on by default for scenario `name` (the coordinated paths).
+pub fn time_scaling_default(name: &str) -> bool {
+    matches!(name, "elbow" | "elbow-slow" | "arc")
+}
+
 /// Build a scenario.
 pub fn build(req: &ScenarioRequest, machine: &Machine) -> Result<Scenario, ScenarioError> {
     let spec = SCENARIOS
@@ -244,6 +267,23 @@ pub fn build(req: &ScenarioRequest, machine: &Machine) -> Result<Scenario, Scena
     let mut valve_io = henre_valve_io::ValveIoConfig::default();
     let mut k_flow = req.k_flow;
     let name = spec.name;
+    let scaling = TimeScalingConfig {
+        q_min_m3s: sup.flow_limiter.q_min_m3s,
+        pump_flow_fallback_m3s: sup.flow_limiter.pump_flow_fallback_m3s,
+        ..TimeScalingConfig::default()
+    };
+    // a task path, time-scaled if asked (or by the scenario's default)
+    let path_source = |p: TaskPath, default: bool| -> Result<Box<dyn CommandSource>, ScenarioError> {
+        Ok(if req.time_scaling.unwrap_or(default) {
+            Box::new(TimeScaledPath::new(p, machine, scaling)?)
+        } else {
+            Box::new(p)
+        })
+    };
+    let is_path = matches!(name, "elbow" | "elbow-slow" | "arc") || name.starts_with("flow-");
+    if req.time_scaling == Some(true) && !is_path {
+        return Err(ScenarioError::TimeScalingNotAPath(name.to_string()));
+    }
     let (source, start, figures): (Box<dyn CommandSource>, Option<[f64; 4]>, Vec<Figure>) = match name {
         "elbow" | "elbow-slow" | "arc" => {
             let p = match name {
@@ -253,7 +293,11 @@ pub fn build(req: &ScenarioRequest, machine: &Machine) -> Result<Scenario, Scena
             };
             let s = p.start();
             let start = actuators_at(machine, s[0], s[1], name)?;
-            (Box::new(p), Some(start), vec![Figure::Tracking, Figure::Hydraulics, Figure::Pressure, Figure::Path])
+            (
+                path_source(p, time_scaling_default(name))?,
+                Some(start),
+                vec![Figure::Tracking, Figure::Hydraulics, Figure::Pressure, Figure::Path],
+            )
         }
         "boom-sine-cl" => {
             let src = CylinderSource::new(
@@ -274,7 +318,11 @@ pub fn build(req: &ScenarioRequest, machine: &Machine) -> Result<Scenario, Scena
             let p = diagonal_cycles().in_rate_mode();
             let s = p.start();
             let start = actuators_at(machine, s[0], s[1], name)?;
-            (Box::new(p), Some(start), vec![Figure::Hydraulics, Figure::Pressure, Figure::Tracking, Figure::Path])
+            (
+                path_source(p, time_scaling_default(name))?,
+                Some(start),
+                vec![Figure::Hydraulics, Figure::Pressure, Figure::Tracking, Figure::Path],
+            )
         }
         "direction-change" | "direction-change-no-dead-zone" => {
             if name.ends_with("no-dead-zone") {

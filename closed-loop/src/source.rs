@@ -14,7 +14,7 @@ use std::f64::consts::FRAC_PI_2;
 
 use henre_shared_types::{
     CylinderCommand, CylinderMode, HapticCommand, HapticFeedback, MotionMode, SampleHeader, SensorFrame, ServiceId,
-    haptic_flags,
+    ValveCommand, haptic_flags,
 };
 
 /// Absolute bucket angle held along the Elbow and Arc paths (rad): 1.2 rad (68.8°) keeps θ4 at
@@ -44,6 +44,31 @@ pub trait CommandSource {
     fn at_rest(&self, _t_s: f64) -> bool {
         false
     }
+    /// The supervisor's valve command of the tick just run (its γ, for a source that slows its
+    /// path under the flow limiter: [`crate::time_scaling`]). Called once per tick after the
+    /// supervisor; must not allocate.
+    fn observe_valve(&mut self, _valve: &ValveCommand) {}
+    /// The path clock at real time `t_s` of a scripted task path (σ = 1, τ = t for a plain
+    /// one); `None` for sources without a path clock.
+    fn time_scale(&self, _t_s: f64) -> Option<TimeScaleState> {
+        None
+    }
+    /// Whether the script has been played to its end at `t_s`; a time-scaled path may need
+    /// longer than [`CommandSource::duration_s`] and the runner extends the run until it is.
+    fn complete(&self, _t_s: f64) -> bool {
+        true
+    }
+}
+
+/// The clock of a scripted path: dτ = σ dt.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct TimeScaleState {
+    /// σ = dτ/dt now.
+    pub scale: f64,
+    /// Path time τ (s).
+    pub path_time_s: f64,
+    /// Smallest σ so far.
+    pub min_scale: f64,
 }
 
 /// Minimum-jerk profile s(τ) = 10τ³ − 15τ⁴ + 6τ⁵ and ds/dτ: the one the haptic service's
@@ -199,6 +224,9 @@ impl CommandSource for TaskPath {
     fn at_rest(&self, t_s: f64) -> bool {
         let (_, v) = self.at(t_s);
         v[0] == 0.0 && v[1] == 0.0
+    }
+    fn time_scale(&self, t_s: f64) -> Option<TimeScaleState> {
+        Some(TimeScaleState { scale: 1.0, path_time_s: t_s, min_scale: 1.0 })
     }
 }
 

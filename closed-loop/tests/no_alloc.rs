@@ -22,7 +22,7 @@ fn the_counter_counts() {
 fn closed_loop_step_never_allocates() {
     let m = Machine::jd47();
     for (name, reg) in [
-        ("elbow", RegulatorChoice::Els),
+        ("elbow", RegulatorChoice::Els), // time-scaled path (the default)
         ("flow-low", RegulatorChoice::Els),
         ("boom-sine-cl", RegulatorChoice::HydroMech),
         ("direction-change", RegulatorChoice::Constant),

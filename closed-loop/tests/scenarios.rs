@@ -91,12 +91,20 @@ fn pi_lead_tracks_closer_than_p_only_on_hifi() {
     }
 }
 
+/// A scenario with path time-scaling switched on or off.
+fn scaled(name: &str, fidelity: Fidelity, controller: Controller, on: bool) -> RunOutcome {
+    let mut req = ScenarioRequest::new(name, fidelity, controller, RegulatorChoice::Els);
+    req.time_scaling = Some(on);
+    run_req(&req)
+}
+
 #[test]
 fn the_spec_elbow_asks_for_more_than_the_pump_and_the_limiter_keeps_its_direction() {
-    // SPEC §4 Elbow, second leg 70 cm in 5 s: ≈ 31 L/min pump-fed at its peak, more than the
-    // 25 L/min the limiter leaves at rated pump flow. γ falls to ≈ 0.36, the motion slows along
-    // its direction (measured 4.5° max, 2.4° 95th percentile), P_s stays above the floor.
-    let m = hifi("elbow", Controller::PiLead);
+    // Without path time-scaling: SPEC §4 Elbow, second leg 70 cm in 5 s: ≈ 31 L/min pump-fed at
+    // its peak, more than the 25 L/min the limiter leaves at rated pump flow. γ falls to ≈ 0.37,
+    // the motion slows along its direction (measured 4.5° max), P_s stays above the floor.
+    let m = scaled("elbow", Fidelity::Hifi, Controller::PiLead, false).metrics;
+    assert_eq!((m.min_time_scale, m.path_time_ratio), (1.0, 1.0), "the path at its own pace");
     assert!(m.min_gamma < 0.5, "γ {}", m.min_gamma);
     assert!(m.direction_samples > 100);
     assert!(m.max_direction_error_rad.to_degrees() <= 5.0, "direction {}°", m.max_direction_error_rad.to_degrees());
@@ -414,8 +422,8 @@ fn the_spec_elbow_asks_more_flow_than_the_limiter_leaves() {
     let lpm = 1.0 / 60_000.0;
     let available = m.hydraulics.pump_flow_rated_m3s - SupervisorConfig::default().flow_limiter.q_min_m3s;
     assert!((available / lpm - 25.0).abs() < 1e-9);
-    let fast = run("elbow", Fidelity::Reduced, Controller::PiLead, RegulatorChoice::Els);
-    let slow = run("elbow-slow", Fidelity::Reduced, Controller::PiLead, RegulatorChoice::Els);
+    let fast = scaled("elbow", Fidelity::Reduced, Controller::PiLead, false);
+    let slow = scaled("elbow-slow", Fidelity::Reduced, Controller::PiLead, false);
     let (q_fast, t_fast) = peak_feed_forward_demand(&m, &fast.samples);
     let (q_slow, _) = peak_feed_forward_demand(&m, &slow.samples);
     eprintln!(
@@ -430,6 +438,59 @@ fn the_spec_elbow_asks_more_flow_than_the_limiter_leaves() {
     assert!((q_slow / q_fast - 5.0 / 7.0).abs() < 0.02, "ratio {}", q_slow / q_fast);
     // so the limiter must act on the SPEC Elbow (γ < 1) and not on elbow-slow
     assert!(fast.metrics.min_gamma < 0.8, "elbow γ {}", fast.metrics.min_gamma);
+    // with path time-scaling (the default) the planner's feed-forward stays within
+    // margin · (Q_pump − Q_min) = 0.9 · 25 L/min (measured 22.5 L/min, σ ≥ 0.714 = 0.9 · 25/31.5)
+    let ts = run("elbow", Fidelity::Reduced, Controller::PiLead, RegulatorChoice::Els);
+    let (q_ts, _) = peak_feed_forward_demand(&m, &ts.samples);
+    eprintln!("time-scaled: {:.1} L/min, σ_min {:.3}", q_ts / lpm, ts.metrics.min_time_scale);
+    assert!(q_ts <= 0.9 * available * 1.02, "time-scaled elbow {} L/min", q_ts / lpm);
+    assert!((ts.metrics.min_time_scale - 0.9 * available / q_fast).abs() < 0.03, "σ {}", ts.metrics.min_time_scale);
+    assert_eq!(ts.metrics.min_gamma, 1.0);
+}
+
+/// Whether (r, z) lies on the SPEC Elbow's two legs (to 1 µm).
+fn on_the_elbow(r: f64, z: f64) -> bool {
+    let tol = 1e-6;
+    ((r - 2.10).abs() < tol && (0.20 - tol..=0.60 + tol).contains(&z))
+        || ((z - 0.20).abs() < tol && (1.40 - tol..=2.10 + tol).contains(&r))
+}
+
+#[test]
+fn path_time_scaling_brings_the_spec_elbow_into_the_envelopes() {
+    // SPEC Elbow (5 s legs) on hifi, ELS + MWMF + limiter + PI-lead, with path time-scaling:
+    // the path is played at σ ≥ 0.69 (= 0.9 · (34 − 10)/31.5 with the hifi pump's 34 L/min
+    // under load), 0.82 s longer (path time / run time 0.931), γ stays 1, and every envelope
+    // holds against the time-scaled reference (measured Δr 0.23, Δz 0.66 cm, Δφ 0.32°,
+    // ΔY ≤ 0.07 cm; without: Δr 7.69 cm, ΔY3 2.21 cm, γ 0.37).
+    let on = scaled("elbow", Fidelity::Hifi, Controller::PiLead, true);
+    let m = &on.metrics;
+    assert_envelopes("elbow (time-scaled)", m, 2.0 * CM, 1.0, 0.5 * CM);
+    assert!(m.min_gamma > 0.95, "γ {}", m.min_gamma);
+    assert!(m.min_time_scale > 0.6 && m.min_time_scale < 0.8, "σ_min {}", m.min_time_scale);
+    assert!(m.path_time_ratio > 0.9 && m.path_time_ratio < 0.97, "path/run time {}", m.path_time_ratio);
+    assert!(m.min_ps_pa > 3.4e6, "P_s {}", m.min_ps_pa);
+    // the whole path was played (to its final hold) and the reference never left its geometry:
+    // the slowing changes the speed along the path, not the direction
+    let (last, clock) = (on.samples.last().unwrap(), on.path_clock.last().unwrap());
+    assert_eq!(on.path_clock.len(), on.samples.len());
+    assert!(clock.path_time_s >= 11.0 && last.t > 11.5, "τ {} at t {}", clock.path_time_s, last.t);
+    for s in on.samples.iter().filter(|s| s.through_planner) {
+        assert!(
+            on_the_elbow(s.x_ref[1], s.x_ref[2]),
+            "t {}: reference ({}, {}) off the path",
+            s.t,
+            s.x_ref[1],
+            s.x_ref[2]
+        );
+        let v = s.v_ref_rz;
+        if v[0].hypot(v[1]) > 1e-3 {
+            let vertical = (s.x_ref[1] - 2.10).abs() < 1e-6 && s.x_ref[2] > 0.20 + 1e-6;
+            let along = if vertical { v[0].abs() / v[1].abs() } else { v[1].abs() / v[0].abs() };
+            assert!(along < 1e-9, "t {}: velocity {v:?} not along the leg", s.t);
+        }
+    }
+    let off = scaled("elbow", Fidelity::Hifi, Controller::PiLead, false).metrics;
+    assert!(off.max_abs_dr_m > 2.0 * CM && off.min_gamma < 0.5, "off: Δr {} γ {}", off.max_abs_dr_m, off.min_gamma);
 }
 
 /// `flow-low` on the hifi plant with an effect spec applied on top of the defaults.

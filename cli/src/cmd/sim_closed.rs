@@ -4,7 +4,7 @@
 //! `henre sim run --scenario elbow|arc|boom-sine-cl|flow-low|flow-low-no-limiter|flow-high|
 //! flow-high-no-limiter|direction-change|direction-change-no-dead-zone|boom-ramp
 //! --plant reduced|hifi --controller pi-lead|p-only [--regulator els|hydromech|constant]
-//! [--k-flow K] [--supervisor-config FILE] [--seed N] [--out DIR] [--no-plot] [--json]`
+//! [--k-flow K] [--supervisor-config FILE] [--time-scaling on|off] [--seed N] [--out DIR] [--no-plot] [--json]`
 //!
 //! Writes `log.csv` (docs/runlog.md) and the scenario's figures into `--out` (default
 //! `out/sim/<scenario>-<plant>-<controller>-<regulator>-s<seed>`). `--json` prints one object
@@ -14,7 +14,8 @@
 //! `plots`, `scenario`, `plant`, `controller`, `regulator`, `seed`, plus the other fields of
 //! `henre_closed_loop::Metrics` (`rms_*`, `min_ps_whole_run_pa`, `gamma_active_fraction`,
 //! `max_direction_error_rad`, `ps_peak`, `rest_spool_sign_changes`, `rest_max_abs_error`,
-//! `faults`, …). Values that do not apply (task errors of a cylinder-space scenario) are `null`.
+//! `min_time_scale`, `path_time_ratio`, `faults`, …) and `time_scaling` (`"on"`/`"off"`, `null` for
+//! cylinder-space scenarios). Values that do not apply (task errors of a cylinder-space scenario) are `null`.
 
 use std::path::PathBuf;
 
@@ -38,6 +39,10 @@ pub struct ClosedArgs {
     /// Closed loop: supervisor config TOML (`SupervisorConfig`; the scenario's switches apply on top).
     #[arg(long, value_name = "FILE")]
     pub supervisor_config: Option<PathBuf>,
+    /// Closed loop: path time-scaling under the flow limiter (`on`|`off`; default on for elbow,
+    /// elbow-slow and arc, off for the flow-* cycles; task-path scenarios only).
+    #[arg(long, value_name = "on|off")]
+    pub time_scaling: Option<String>,
 }
 
 /// Names of the closed-loop scenarios.
@@ -102,6 +107,12 @@ fn run(name: &str, args: &RunArgs, closed: &ClosedArgs) -> anyhow::Result<()> {
     }
     let mut req = ScenarioRequest::new(name, fidelity, controller, regulator);
     req.k_flow = closed.k_flow;
+    req.time_scaling = match closed.time_scaling.as_deref() {
+        None => None,
+        Some("on") => Some(true),
+        Some("off") => Some(false),
+        Some(other) => bail!("--time-scaling `{other}`: expected `on` or `off`"),
+    };
     if let Some(p) = &args.config {
         let text = std::fs::read_to_string(p).with_context(|| format!("reading {}", p.display()))?;
         req.plant = Some(PlantConfig::from_toml(&text).with_context(|| format!("in {}", p.display()))?);
@@ -141,6 +152,12 @@ fn run(name: &str, args: &RunArgs, closed: &ClosedArgs) -> anyhow::Result<()> {
         (sc.name, o)
     };
     let m = &outcome.metrics;
+    // whether the path was played with time scaling (null for cylinder-space scenarios)
+    let time_scaling = match (m.min_time_scale.is_finite(), req.time_scaling) {
+        (false, _) => None,
+        (true, Some(on)) => Some(if on { "on" } else { "off" }),
+        (true, None) => Some(if scenario::time_scaling_default(name) { "on" } else { "off" }),
+    };
     let log = outcome.log.as_ref().map(|p| p.display().to_string());
     let plots: Vec<String> = outcome.plots.iter().map(|p| p.display().to_string()).collect();
     if args.json {
@@ -151,6 +168,7 @@ fn run(name: &str, args: &RunArgs, closed: &ClosedArgs) -> anyhow::Result<()> {
             o.insert("controller".into(), controller.name().into());
             o.insert("regulator".into(), regulator.name().into());
             o.insert("seed".into(), args.seed.into());
+            o.insert("time_scaling".into(), time_scaling.into());
             o.insert("log".into(), log.into());
             o.insert("plots".into(), plots.into());
         }
@@ -186,6 +204,12 @@ fn run(name: &str, args: &RunArgs, closed: &ClosedArgs) -> anyhow::Result<()> {
             m.ps_peak.amplitude * 1e-6,
             m.ps_peak.frequency_hz
         );
+        if m.min_time_scale.is_finite() && m.min_time_scale < 1.0 {
+            println!(
+                "path time-scaling: σ ≥ {:.3}, path time / run time {:.3} (errors are against the slowed reference)",
+                m.min_time_scale, m.path_time_ratio
+            );
+        }
         if m.rest_seconds > 0.0 {
             println!(
                 "at rest {:.1} s: spool sign changes {:?}, largest |y_d − y| {:.3} mm (boom)",
