@@ -62,8 +62,15 @@ pub struct ProcessRun {
     pub lockstep_stalls: u64,
     /// The planner's rejected inputs (its heartbeat's `input_faults` at the end tick).
     pub planner_input_faults: u64,
+    /// Ticks on which the recomputed display force was limited to the device's force limit,
+    /// and the haptic interface's own count of saturated cycles (its summary): equal when the
+    /// recomputation is the interface's (a check of the haptic-force figures).
+    pub display_saturated_ticks: u64,
+    pub haptic_saturated_cycles: u64,
     /// Wall time of the whole run (start to every process stopped), s.
     pub wall_seconds: f64,
+    /// At the longest trial: every service reported the plant's last tick before the stop.
+    pub final_tick_reported: bool,
 }
 
 fn cfg_err(m: impl std::fmt::Display) -> DigError {
@@ -272,14 +279,22 @@ pub fn run_trial_processes(
         }
         std::thread::sleep(Duration::from_millis(5));
     };
-    // let the recorder catch up (it runs at most a window behind), then stop everyone
-    std::thread::sleep(Duration::from_millis(300));
+    let mut all_final = true;
+    if end == "max-duration" {
+        // every service (the recorder too) has finished the plant's last tick
+        let ticks = (cfg.max_duration_s * 1000.0).round() as u64;
+        all_final = sys.0.wait_final_tick(ticks, Duration::from_secs(10));
+    } else {
+        // let the recorder catch up (it runs at most a window behind the plant)
+        std::thread::sleep(Duration::from_millis(300));
+    }
     drop(sys);
     let wall_seconds = wall.elapsed().as_secs_f64();
     let (metrics, series, mut run) = evaluate(machine, cfg, &hcfg, &run_dir, &recording, end == "done")?;
     run.prefix = prefix.to_string();
     run.end = end.into();
     run.wall_seconds = wall_seconds;
+    run.final_tick_reported = all_final;
     let metrics = TrialMetrics { wall_seconds, ..metrics };
     Ok((metrics, series, run))
 }
@@ -359,7 +374,7 @@ fn evaluate(
     let limit = hcfg.display.force_limit_n;
     let mut acc = TrenchMetrics::new(cfg.keep_series);
     let (mut ti, mut phase) = (0usize, DigPhase::Idle);
-    let mut missing = 0u64;
+    let (mut missing, mut saturated) = (0u64, 0u64);
     for k in first..=end_tick {
         while ti < transitions.len() && transitions[ti].0 <= k {
             phase = transitions[ti].1;
@@ -384,6 +399,7 @@ fn evaluate(
                 f = [0.0; 3];
             } else if m > limit {
                 f = f.map(|x| x * limit / m);
+                saturated += 1;
             }
         }
         let tip = machine.forward(&tr.joint_position, ControlPoint::Distal);
@@ -440,6 +456,8 @@ fn evaluate(
         haptic_first_tick: first,
         lockstep_stalls: stalls,
         planner_input_faults,
+        display_saturated_ticks: saturated,
+        haptic_saturated_cycles: h["saturated_cycles"].as_u64().unwrap_or(0),
         ..ProcessRun::default()
     };
     Ok((m, acc.into_series(), run))
