@@ -132,7 +132,31 @@ pub struct Location {
     /// Kind of the channel and the statement in words.
     pub kind: String,
     pub statement: String,
+    /// How often the named channel carries the most residual of its kind over bootstrap
+    /// resamples of the 0.5 s time bins ([`LOCATION_BOOTSTRAP`] resamples, fixed seed).
+    pub support: f64,
+    /// At most one near-tied runner-up channel (same kind, its own largest regime): listed when
+    /// it carries the most residual in at least [`LOCATION_TIE_SUPPORT`] of the resamples — the
+    /// data cannot tell the two apart. Empty when the named channel is clearly first.
+    pub alternatives: Vec<LocationAlternative>,
 }
+
+/// A near-tied runner-up of the location (see [`Location::alternatives`]).
+#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+pub struct LocationAlternative {
+    pub channel: String,
+    pub regime: String,
+    /// The cell's share of the kind's residual energy.
+    pub share: f64,
+    /// Fraction of the bootstrap resamples in which this channel carries the most residual.
+    pub support: f64,
+}
+
+/// Bootstrap resamples of the time bins behind [`Location::support`].
+pub const LOCATION_BOOTSTRAP: usize = 400;
+/// A runner-up channel that is first in at least this fraction of the resamples is named as an
+/// alternative (a near-tie).
+pub const LOCATION_TIE_SUPPORT: f64 = 0.10;
 
 /// An effect the selection added.
 #[derive(Clone, Debug, PartialEq, serde::Serialize)]
@@ -315,6 +339,9 @@ fn fit_candidate(
         let j = rep.residual(train, &ws, scales).objective(scales);
         if j.is_finite() { j } else { f64::INFINITY }
     };
+    if id == EffectId::SpoolDelay {
+        return fit_spool_delay(e, opts, &mut rep, train, &ws, scales);
+    }
     let mut best = eval(&u, &mut rep);
     let budget = opts.evals_per_param * specs.len().max(1);
     let mut used = 1;
@@ -360,6 +387,98 @@ fn fit_candidate(
         }
     }
     set_fit(&mut e, id, &specs, &u);
+    Ok(Fit { effects: e, train_j: best })
+}
+
+/// Upper end of the mean spool delay (`delay_s` + half a PWM period) that [`fit_spool_delay`]
+/// searches (s): the registry's `delay_s` maximum plus half a 40 Hz period.
+pub const SPOOL_DELAY_MAX_MEAN_S: f64 = 0.0625;
+
+/// `spool_delay` parameters for a mean delay `mean_s`: a pure transport delay (the PWM at the
+/// registry maximum, its hold ≈ 0.5 ms) while `delay_s` reaches, beyond that the longest
+/// `delay_s` plus the PWM period that makes up the rest.
+pub fn spool_delay_for_mean(mean_s: f64) -> (f64, f64) {
+    let spec = EffectId::SpoolDelay.spec();
+    let range = |n: &str| spec.params.iter().find(|p| p.name == n).map_or((0.0, 0.05), |p| (p.min, p.max));
+    let (f_min, f_max) = range("pwm_hz");
+    let (_, d_max) = range("delay_s");
+    let hold_min = 0.5 / f_max;
+    if mean_s <= d_max + hold_min {
+        (f_max, (mean_s - hold_min).max(0.0))
+    } else {
+        ((0.5 / (mean_s - d_max)).clamp(f_min, f_max), d_max)
+    }
+}
+
+/// Fits `spool_delay` by its mean delay only (a 1-D search over [0, [`SPOOL_DELAY_MAX_MEAN_S`]]:
+/// a 9-point scan, then halving steps; `2 · evals_per_param` evaluations in all).
+///
+/// The PWM sample-and-hold's timing against the log (its phase) is not identifiable: a real
+/// machine's PWM is not synchronised with its logger, and fitting `pwm_hz` freely makes the
+/// training objective rugged — a few hertz move the sample instants by a whole period after
+/// 20 s, and the fit lands on a frequency whose instants happen to suit the training events
+/// (development case 4242/13: 18.8 Hz + 8.7 ms, held-out NRMSE 0.057 against 0.058 as given;
+/// a pure delay of 30 ms gives 0.041, the true 43.6 Hz + 22 ms 0.036). What a transport delay
+/// and a hold have in common, and what tells them from a slower spool (`pilot_starvation`:
+/// the same lag only at low P_s, and a slower rise rather than a shifted one), is the mean
+/// delay; that is what is fitted.
+fn fit_spool_delay(
+    mut e: Effects,
+    opts: &DiagnoseOptions,
+    rep: &mut Replayer,
+    train: &Trace,
+    ws: &[Window],
+    scales: &[f64; N_CHANNELS],
+) -> Result<Fit, GapError> {
+    let id = EffectId::SpoolDelay;
+    let set = |e: &mut Effects, mean: f64| {
+        let (f, d) = spool_delay_for_mean(mean);
+        let _ = e.set_param(id, "pwm_hz", f);
+        let _ = e.set_param(id, "delay_s", d);
+    };
+    let mut eval = |mean: f64| -> f64 {
+        let mut trial = e;
+        set(&mut trial, mean);
+        if rep.set_effects(&trial).is_err() {
+            return f64::INFINITY;
+        }
+        let j = rep.residual(train, ws, scales).objective(scales);
+        if j.is_finite() { j } else { f64::INFINITY }
+    };
+    let budget = 2 * opts.evals_per_param.max(5);
+    let (mut best_u, mut best) = (0.0, f64::INFINITY);
+    let mut used = 0;
+    for i in 0..9 {
+        let u = i as f64 / 8.0;
+        let j = eval(u * SPOOL_DELAY_MAX_MEAN_S);
+        used += 1;
+        if j < best {
+            best = j;
+            best_u = u;
+        }
+    }
+    let mut step = 1.0 / 16.0;
+    while used < budget && step > 0.002 {
+        let mut improved = false;
+        for s in [step, -step] {
+            let u = (best_u + s).clamp(0.0, 1.0);
+            if u == best_u || used >= budget {
+                continue;
+            }
+            let j = eval(u * SPOOL_DELAY_MAX_MEAN_S);
+            used += 1;
+            if j < best {
+                best = j;
+                best_u = u;
+                improved = true;
+                break;
+            }
+        }
+        if !improved {
+            step *= 0.5;
+        }
+    }
+    set(&mut e, best_u * SPOOL_DELAY_MAX_MEAN_S);
     Ok(Fit { effects: e, train_j: best })
 }
 
@@ -419,15 +538,20 @@ pub fn localise(
     let mut cell = [[0.0; N_REGIMES]; N_CHANNELS];
     let mut cell_n = [[0.0; N_REGIMES]; N_CHANNELS];
     let mut count = [0.0; N_CHANNELS];
-    // mean normalised energy of each well-filled time bin, per channel (for the noise floor)
-    let mut bin_means: Vec<Vec<f64>> = vec![Vec::new(); N_CHANNELS];
+    // mean normalised energy of each well-filled time bin, per channel and per class of its
+    // samples (0: at rest, 1: moving) — for the noise floors
+    let mut bin_means: Vec<[Vec<f64>; 2]> = vec![[Vec::new(), Vec::new()]; N_CHANNELS];
     let mut maps = Maps { time_bins_s: bin_s, ..Maps::default() };
+    // per part: each channel's energy and sample count per time bin (for the bootstrap)
+    let mut part_bins: Vec<(Vec<Vec<f64>>, [Vec<Vec<f64>>; 2])> = Vec::new();
     let mut t_base = 0.0;
     for (trace, ws) in parts {
         let regimes = classify(trace, machine);
         let nb = (trace.duration_s() / bin_s).ceil() as usize + 1;
         let mut tm = vec![vec![0.0; nb]; N_CHANNELS];
         let mut tn = vec![vec![0.0; nb]; N_CHANNELS];
+        let mut tmc = [vec![vec![0.0; nb]; N_CHANNELS], vec![vec![0.0; nb]; N_CHANNELS]];
+        let mut tnc = [vec![vec![0.0; nb]; N_CHANNELS], vec![vec![0.0; nb]; N_CHANNELS]];
         for &w in ws {
             rep.run_window(trace, w, &mut |k, r| {
                 let bin = ((trace.t[k] / bin_s) as usize).min(nb - 1);
@@ -440,6 +564,9 @@ pub fn localise(
                         count[c] += 1.0;
                         tm[c][bin] += e;
                         tn[c][bin] += 1.0;
+                        let m = motion_class(g);
+                        tmc[m][c][bin] += e;
+                        tnc[m][c][bin] += 1.0;
                     }
                 }
             });
@@ -451,28 +578,43 @@ pub fn localise(
             let full = tn[c].iter().copied().fold(0.0, f64::max);
             for b in 0..nb {
                 maps.time_map[c].push(if tn[c][b] > 0.0 { (tm[c][b] / tn[c][b]).sqrt() } else { 0.0 });
-                if tn[c][b] >= 0.5 * full && tn[c][b] > 0.0 {
-                    bin_means[c].push(tm[c][b] / tn[c][b]);
+                for m in 0..2 {
+                    if tnc[m][c][b] >= 0.3 * full && tnc[m][c][b] > 0.0 {
+                        bin_means[c][m].push(tmc[m][c][b] / tnc[m][c][b]);
+                    }
                 }
             }
         }
         t_base += nb as f64 * bin_s;
+        part_bins.push((tm, tnc));
     }
     maps.duration_s = t_base;
     // Energy above each channel's noise floor: the floor is the mean energy of the channel's
-    // quietest time bins (10th percentile of the bin means) — sensor noise and quantisation
-    // are stationary, the model's gap is not. Without the floor a noisy sensor (the 12-bit
-    // swing encoder) or a channel with a larger noise/scale ratio takes the location from the
-    // channel where the model is actually wrong.
+    // quietest time bins (10th percentile of the bin means) — sensor noise is stationary, the
+    // model's gap is not. Without the floor a noisy sensor (the 12-bit swing encoder) or a
+    // channel with a larger noise/scale ratio takes the location from the channel where the
+    // model is actually wrong. Two floors per channel, at rest and moving (a bin's samples of
+    // either class, when they fill ≥ 30 % of it): ADC quantisation of a position differentiated
+    // into a rate is noise only while the position changes, so the floor of the quiet (resting)
+    // bins understates it in motion; a class with < 5 such bins takes the other's floor.
+    let mut floors = [[0.0; 2]; N_CHANNELS];
     for c in 0..N_CHANNELS {
-        let v = &mut bin_means[c];
-        if v.len() < 5 {
-            continue;
+        let mut f = [None, None];
+        for m in 0..2 {
+            let v = &mut bin_means[c][m];
+            if v.len() >= 5 {
+                v.sort_by(f64::total_cmp);
+                f[m] = Some(v[v.len() / 10]);
+            }
         }
-        v.sort_by(f64::total_cmp);
-        let floor = v[v.len() / 10];
-        for g in 0..N_REGIMES {
-            cell[c][g] = (cell[c][g] - floor * cell_n[c][g]).max(0.0);
+        floors[c] = match f {
+            [Some(a), Some(b)] => [a, b],
+            [Some(a), None] | [None, Some(a)] => [a, a],
+            [None, None] => [0.0, 0.0],
+        };
+        for g in Regime::ALL {
+            let i = g as usize;
+            cell[c][i] = (cell[c][i] - floors[c][motion_class(g)] * cell_n[c][i]).max(0.0);
         }
     }
     // kind with the largest mean normalised energy
@@ -532,7 +674,48 @@ pub fn localise(
         }
     }
     let ch_share = ch_e / kind_total.max(1e-300);
-    let statement = format!(
+    // How stable is the top channel? Bootstrap over the time bins (energy above the floor).
+    let kind_channels: Vec<usize> = (0..N_CHANNELS).filter(|&c| channel_kind(c) == kind && count[c] > 0.0).collect();
+    let mut bins: Vec<Vec<f64>> = Vec::new();
+    for (tm, tnc) in &part_bins {
+        for b in 0..tm.first().map_or(0, Vec::len) {
+            if kind_channels.iter().any(|&c| tnc[0][c][b] + tnc[1][c][b] > 0.0) {
+                bins.push(
+                    kind_channels
+                        .iter()
+                        .map(|&c| tm[c][b] - floors[c][0] * tnc[0][c][b] - floors[c][1] * tnc[1][c][b])
+                        .collect(),
+                );
+            }
+        }
+    }
+    let wins = bootstrap_wins(&bins, kind_channels.len(), LOCATION_BOOTSTRAP);
+    let support_of = |c: usize| -> f64 {
+        kind_channels.iter().position(|&d| d == c).map_or(0.0, |i| wins[i] as f64 / LOCATION_BOOTSTRAP as f64)
+    };
+    let support = support_of(ch);
+    let mut alternatives = Vec::new();
+    if let Some(&alt) = kind_channels.iter().filter(|&&c| c != ch).max_by(|&&a, &&b| {
+        support_of(a).total_cmp(&support_of(b)).then(cell[a].iter().sum::<f64>().total_cmp(&cell[b].iter().sum()))
+    }) {
+        if support_of(alt) >= LOCATION_TIE_SUPPORT {
+            let (mut ag, mut ashare) = (Regime::Rest, 0.0);
+            for g in Regime::ALL {
+                let s = cell[alt][g as usize] / kind_total.max(1e-300);
+                if s > ashare {
+                    ashare = s;
+                    ag = g;
+                }
+            }
+            alternatives.push(LocationAlternative {
+                channel: CHANNEL_NAMES[alt].to_string(),
+                regime: ag.name().to_string(),
+                share: ashare,
+                support: support_of(alt),
+            });
+        }
+    }
+    let mut statement = format!(
         "{:.0} % of the {} residual is on {} {} ({:.0} % is on {} in all regimes)",
         100.0 * share,
         kind.name(),
@@ -541,12 +724,24 @@ pub fn localise(
         100.0 * ch_share,
         CHANNEL_NAMES[ch].replace('_', " "),
     );
+    if let Some(a) = alternatives.first() {
+        statement.push_str(&format!(
+            "; near-tie with {} {} ({:.0} %): first in {:.0} % of the bootstrap resamples against {:.0} %",
+            a.channel.replace('_', " "),
+            Regime::ALL.iter().find(|g| g.name() == a.regime).map_or(a.regime.as_str(), |g| g.words()),
+            100.0 * a.share,
+            100.0 * a.support,
+            100.0 * support,
+        ));
+    }
     let loc = Location {
         channel: CHANNEL_NAMES[ch].to_string(),
         regime: rg.name().to_string(),
         share,
         kind: kind.name().to_string(),
         statement,
+        support,
+        alternatives,
     };
     let ranking = ranking
         .into_iter()
@@ -555,6 +750,35 @@ pub fn localise(
         .map(|(c, g, s)| (CHANNEL_NAMES[c].to_string(), g.name().to_string(), s))
         .collect();
     (loc, ranking, kind_nrmse, maps)
+}
+
+/// Noise-floor class of a regime: 0 at rest, 1 moving.
+fn motion_class(g: Regime) -> usize {
+    usize::from(g != Regime::Rest)
+}
+
+/// Resamples the time bins (rows: bins, columns: channels) `n` times with replacement (fixed
+/// seed: same data ⇒ same result) and counts how often each channel has the largest total.
+fn bootstrap_wins(bins: &[Vec<f64>], channels: usize, n: usize) -> Vec<usize> {
+    use rand::{RngExt, SeedableRng};
+    let mut wins = vec![0usize; channels];
+    if bins.is_empty() || channels == 0 {
+        return wins;
+    }
+    let mut rng = rand_pcg::Pcg64Mcg::seed_from_u64(0x10ca_7e);
+    let mut tot = vec![0.0; channels];
+    for _ in 0..n {
+        tot.iter_mut().for_each(|t| *t = 0.0);
+        for _ in 0..bins.len() {
+            let b = &bins[rng.random_range(0..bins.len())];
+            for (t, e) in tot.iter_mut().zip(b) {
+                *t += e;
+            }
+        }
+        let best = (0..channels).max_by(|&a, &b| tot[a].total_cmp(&tot[b])).unwrap_or(0);
+        wins[best] += 1;
+    }
+    wins
 }
 
 /// Runs the whole diagnosis.
@@ -739,5 +963,45 @@ pub fn final_effects(opts: &DiagnoseOptions, d: &Diagnosis) -> Effects {
     match e.apply_spec(&d.details.effects_spec) {
         Ok(()) => e,
         Err(_) => opts.sim_effects,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Time bins × channels with per-bin energies; `spread` is each bin's random scatter.
+    fn bins(means: &[f64], spread: f64, n: usize, seed: u64) -> Vec<Vec<f64>> {
+        use rand::{RngExt, SeedableRng};
+        let mut rng = rand_pcg::Pcg64Mcg::seed_from_u64(seed);
+        (0..n).map(|_| means.iter().map(|m| m + spread * rng.random_range(-1.0..1.0)).collect()).collect()
+    }
+
+    #[test]
+    fn a_clearly_first_channel_has_full_support() {
+        let w = bootstrap_wins(&bins(&[1.0, 2.0, 0.5], 0.3, 70, 1), 3, LOCATION_BOOTSTRAP);
+        assert_eq!(w.iter().sum::<usize>(), LOCATION_BOOTSTRAP);
+        assert_eq!(w[1], LOCATION_BOOTSTRAP, "{w:?}");
+    }
+
+    #[test]
+    fn two_channels_the_data_cannot_separate_share_the_support() {
+        // equal means, bins dominated by scatter: both are first often, so both get named
+        let w = bootstrap_wins(&bins(&[1.0, 1.0, 0.1], 1.0, 70, 2), 3, LOCATION_BOOTSTRAP);
+        let tie = (LOCATION_TIE_SUPPORT * LOCATION_BOOTSTRAP as f64) as usize;
+        assert!(w[0] >= tie && w[1] >= tie, "{w:?}");
+        assert_eq!(w[2], 0, "{w:?}");
+        // same data ⇒ same result
+        assert_eq!(w, bootstrap_wins(&bins(&[1.0, 1.0, 0.1], 1.0, 70, 2), 3, LOCATION_BOOTSTRAP));
+    }
+
+    #[test]
+    fn an_event_in_one_bin_is_not_a_stable_location() {
+        // channel 1 wins on the total only through one large bin; resampling often drops it
+        let mut b = bins(&[1.0, 0.9, 0.0], 0.05, 40, 3);
+        b[7][1] += 6.0;
+        let w = bootstrap_wins(&b, 3, LOCATION_BOOTSTRAP);
+        let tie = (LOCATION_TIE_SUPPORT * LOCATION_BOOTSTRAP as f64) as usize;
+        assert!(w[1] > w[0] && w[0] >= tie, "{w:?}");
     }
 }

@@ -8,7 +8,10 @@
 //! - null: the verdict is `unexplained` or no effect was chosen;
 //! - location: the diagnosed (channel, regime) equals the one found on a noise-free run of the
 //!   same case (the truth location: same seed, sensor noise off), or its cell carries at least
-//!   half the top cell's share there;
+//!   half the top cell's share there; the same test passes for the near-tied alternative when the
+//!   diagnosis named one (at most one: the set is never wider than two channels);
+//!   `location_top_accuracy` scores the named cell alone, `location_tie_rate` says how often an
+//!   alternative was named;
 //! - held-out shrink: 1 − NRMSE after / before (non-null cases).
 //!
 //! Case k uses the seed stream `seed·1000 + k`; kinds cycle single, single, pair, null.
@@ -47,8 +50,15 @@ pub struct CaseResult {
     pub verdict: Verdict,
     pub effect_correct: bool,
     pub location: (String, String),
+    /// The near-tied runner-up the diagnosis named with the location, if any.
+    pub location_alternative: Option<(String, String)>,
+    /// Bootstrap support of the named channel ([`crate::diagnose::Location::support`]).
+    pub location_support: f64,
     pub truth_location: (String, String),
+    /// The truth cell is the named cell or, on a near-tie, the named alternative.
     pub location_correct: bool,
+    /// The named cell alone (alternatives ignored).
+    pub location_top_correct: bool,
     pub heldout_shrink: f64,
     pub wall_seconds: f64,
 }
@@ -64,6 +74,10 @@ pub struct Evaluation {
     pub median_heldout_shrink: f64,
     pub null_correct_rate: f64,
     pub wall_seconds: f64,
+    /// Location right by the named cell alone (alternatives ignored).
+    pub location_top_accuracy: f64,
+    /// Fraction of the located cases whose location named a near-tied alternative.
+    pub location_tie_rate: f64,
     pub seed: u64,
     pub single_cases: usize,
     pub pair_cases: usize,
@@ -112,6 +126,25 @@ pub fn draw_case(seed: u64, k: usize) -> (CaseKind, Effects, u64) {
     (kind, e, case_seed)
 }
 
+/// Scores a diagnosed location against the truth (the noise-free run's location and ranking):
+/// (named cell alone right, right counting the near-tied alternative). A cell is right if it is
+/// the truth cell, or on the truth channel with at least half the truth's top share there. Only
+/// the first alternative counts: the set is never wider than two cells.
+pub fn score_location(
+    found: &crate::diagnose::Location,
+    truth: &crate::diagnose::Location,
+    truth_ranking: &[(String, String, f64)],
+) -> (bool, bool) {
+    let top = truth_ranking.first().map_or(0.0, |r| r.2);
+    let matches = |ch: &str, rg: &str| -> bool {
+        (ch == truth.channel && rg == truth.regime)
+            || (ch == truth.channel && truth_ranking.iter().any(|r| r.0 == ch && r.1 == rg && r.2 >= 0.5 * top))
+    };
+    let named = matches(&found.channel, &found.regime);
+    let alt = found.alternatives.first().is_some_and(|a| matches(&a.channel, &a.regime));
+    (named, named || alt)
+}
+
 /// Runs one case in `dir` (scratch).
 pub fn run_case(
     k: usize,
@@ -147,11 +180,9 @@ pub fn run_case(
     };
     let loc = (d.location.channel.clone(), d.location.regime.clone());
     let tl = (truth_loc.location.channel.clone(), truth_loc.location.regime.clone());
-    let location_correct = loc == tl
-        || (loc.0 == tl.0 && {
-            let top = truth_loc.details.ranking.first().map_or(0.0, |r| r.2);
-            truth_loc.details.ranking.iter().any(|r| r.0 == loc.0 && r.1 == loc.1 && r.2 >= 0.5 * top)
-        });
+    let alternative = d.location.alternatives.first().map(|a| (a.channel.clone(), a.regime.clone()));
+    let (location_top_correct, location_correct) =
+        score_location(&d.location, &truth_loc.location, &truth_loc.details.ranking);
     let _ = std::fs::remove_dir_all(&cdir);
     Ok(CaseResult {
         index: k,
@@ -163,8 +194,11 @@ pub fn run_case(
         verdict: d.verdict,
         effect_correct,
         location: loc,
+        location_alternative: alternative,
+        location_support: d.location.support,
         truth_location: tl,
         location_correct,
+        location_top_correct,
         heldout_shrink: 1.0 - d.heldout_nrmse_after / d.heldout_nrmse_before,
         wall_seconds: start.elapsed().as_secs_f64(),
     })
@@ -208,11 +242,16 @@ pub fn evaluate_range(
     let (pair, np) = rate(CaseKind::Pair);
     let (null, nn) = rate(CaseKind::Null);
     let located: Vec<&CaseResult> = results.iter().filter(|r| r.kind != CaseKind::Null).collect();
-    let location_accuracy = if located.is_empty() {
-        f64::NAN
-    } else {
-        located.iter().filter(|r| r.location_correct).count() as f64 / located.len() as f64
+    let frac = |f: &dyn Fn(&CaseResult) -> bool| -> f64 {
+        if located.is_empty() {
+            f64::NAN
+        } else {
+            located.iter().filter(|r| f(r)).count() as f64 / located.len() as f64
+        }
     };
+    let location_accuracy = frac(&|r| r.location_correct);
+    let location_top_accuracy = frac(&|r| r.location_top_correct);
+    let location_tie_rate = frac(&|r| r.location_alternative.is_some());
     let median_heldout_shrink = median(located.iter().map(|r| r.heldout_shrink).collect());
     let mut confusion: BTreeMap<String, BTreeMap<String, usize>> = BTreeMap::new();
     for r in &results {
@@ -232,6 +271,8 @@ pub fn evaluate_range(
         median_heldout_shrink,
         null_correct_rate: null,
         wall_seconds: start.elapsed().as_secs_f64(),
+        location_top_accuracy,
+        location_tie_rate,
         seed,
         single_cases: ns,
         pair_cases: np,
@@ -240,4 +281,63 @@ pub fn evaluate_range(
         pool: EVAL_POOL.iter().map(|e| e.name().to_string()).collect(),
         results,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::diagnose::{Location, LocationAlternative};
+
+    fn loc(ch: &str, rg: &str, alts: &[(&str, &str)]) -> Location {
+        Location {
+            channel: ch.into(),
+            regime: rg.into(),
+            share: 0.3,
+            kind: "velocity".into(),
+            statement: String::new(),
+            support: 0.6,
+            alternatives: alts
+                .iter()
+                .map(|(c, g)| LocationAlternative { channel: (*c).into(), regime: (*g).into(), share: 0.2, support: 0.3 })
+                .collect(),
+        }
+    }
+
+    fn rank(v: &[(&str, &str, f64)]) -> Vec<(String, String, f64)> {
+        v.iter().map(|(c, g, s)| ((*c).into(), (*g).into(), *s)).collect()
+    }
+
+    #[test]
+    fn the_named_cell_or_its_single_alternative_counts_and_nothing_wider() {
+        let truth = loc("bucket_velocity", "flow_limited", &[]);
+        let r = rank(&[
+            ("bucket_velocity", "flow_limited", 0.30),
+            ("swing_velocity", "flow_limited", 0.28),
+            ("bucket_velocity", "steady_motion", 0.10),
+            ("boom_velocity", "flow_limited", 0.05),
+        ]);
+        // exact, and a strong second regime on the truth channel
+        assert_eq!(score_location(&loc("bucket_velocity", "flow_limited", &[]), &truth, &r), (true, true));
+        assert_eq!(score_location(&loc("bucket_velocity", "rest", &[]), &truth, &r), (false, false));
+        // a neighbour channel alone is wrong; with the truth as its near-tied alternative it counts
+        assert_eq!(score_location(&loc("swing_velocity", "flow_limited", &[]), &truth, &r), (false, false));
+        assert_eq!(
+            score_location(&loc("swing_velocity", "flow_limited", &[("bucket_velocity", "flow_limited")]), &truth, &r),
+            (false, true)
+        );
+        // the alternative must itself be right (channel and regime)
+        assert_eq!(
+            score_location(&loc("swing_velocity", "flow_limited", &[("bucket_velocity", "rest")]), &truth, &r),
+            (false, false)
+        );
+        // only the first alternative counts: a wider set earns nothing
+        assert_eq!(
+            score_location(
+                &loc("swing_velocity", "flow_limited", &[("boom_velocity", "flow_limited"), ("bucket_velocity", "flow_limited")]),
+                &truth,
+                &r
+            ),
+            (false, false)
+        );
+    }
 }

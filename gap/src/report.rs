@@ -194,6 +194,26 @@ pub fn write(
         let _ = writeln!(md, "- note: {n}");
     }
     let _ = writeln!(md, "\n## Where\n\n**{}**.\n", d.location.statement);
+    let _ = writeln!(
+        md,
+        "Support: {} is the channel with the most residual of its kind in {:.0} % of {} bootstrap \
+         resamples of the 0.5 s time bins; {}\n",
+        d.location.channel,
+        100.0 * d.location.support,
+        crate::diagnose::LOCATION_BOOTSTRAP,
+        match d.location.alternatives.first() {
+            Some(a) => format!(
+                "{} is first in {:.0} % (≥ {:.0} %): a near-tie, both are named.",
+                a.channel,
+                100.0 * a.support,
+                100.0 * crate::diagnose::LOCATION_TIE_SUPPORT
+            ),
+            None => format!(
+                "no other channel is first in ≥ {:.0} % of them.",
+                100.0 * crate::diagnose::LOCATION_TIE_SUPPORT
+            ),
+        }
+    );
     let _ = writeln!(md, "| channel | regime | share of the {} residual |\n|---|---|---|", d.location.kind);
     for (c, g, s) in &d.details.ranking {
         let _ = writeln!(md, "| {c} | {g} | {:.1} % |", 100.0 * s);

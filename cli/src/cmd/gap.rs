@@ -4,7 +4,9 @@
 //!   [--candidates a,b,…] [--channels KINDS] [--window S] [--time-offset auto|S] [--max-effects N]
 //!   [--out DIR] [--json]` — LOG is a
 //!   CSV run log (docs/runlog.md) or an MCAP recording. `--json` prints exactly one object
-//!   (stable contract, scripts depend on it): `location` {`channel`, `regime`, `share`},
+//!   (stable contract, scripts depend on it): `location` {`channel`, `regime`, `share`, plus
+//!   `support` and `alternatives` [{`channel`, `regime`, `share`, `support`}]: a near-tied
+//!   runner-up, at most one},
 //!   `effects` [{`name`, `params`, `heldout_shrink`}], `verdict` (`explained`|`unexplained`),
 //!   `heldout_nrmse_before`, `heldout_nrmse_after`, plus `details` (everything else). `--out`
 //!   writes `report.md`, `diagnosis.json` and the plots.
@@ -13,7 +15,8 @@
 //!   "real" logs `real.csv`, `holdout.csv` and the truth in `truth.json`.
 //! - `henre gap evaluate --cases N --seed S [--json]` — blind evaluation; `--json`: `cases`,
 //!   `single_effect_accuracy`, `pair_accuracy`, `location_accuracy`, `median_heldout_shrink`,
-//!   `null_correct_rate`, `wall_seconds`, `confusion`, `results`, ….
+//!   `null_correct_rate`, `wall_seconds`, `location_top_accuracy`, `location_tie_rate`,
+//!   `confusion`, `results`, ….
 
 use std::path::PathBuf;
 
@@ -245,7 +248,7 @@ fn run_evaluate(a: EvaluateArgs) -> anyhow::Result<()> {
     let ev = henre_gap::evaluate::evaluate_range(a.first, a.cases, a.seed, &m, &opts, &scratch, &mut |r| {
         if !quiet {
             eprintln!(
-                "case {:3} {:?} truth [{}] found [{}] {:?} {} loc {}/{} {} shrink {:.0} % ({:.1} s)",
+                "case {:3} {:?} truth [{}] found [{}] {:?} {} loc {}/{}{} {} shrink {:.0} % ({:.1} s)",
                 r.index,
                 r.kind,
                 r.truth.join(","),
@@ -254,6 +257,7 @@ fn run_evaluate(a: EvaluateArgs) -> anyhow::Result<()> {
                 if r.effect_correct { "ok" } else { "WRONG" },
                 r.location.0,
                 r.location.1,
+                r.location_alternative.as_ref().map_or(String::new(), |a| format!(" (or {}/{})", a.0, a.1)),
                 if r.location_correct { "ok" } else { "off" },
                 100.0 * r.heldout_shrink,
                 r.wall_seconds
@@ -265,7 +269,7 @@ fn run_evaluate(a: EvaluateArgs) -> anyhow::Result<()> {
         println!("{}", serde_json::to_string(&ev)?);
     } else {
         println!(
-            "cases {}  single {:.0} % ({})  pairs {:.0} % ({})  null {:.0} % ({})  location {:.0} %  median shrink {:.0} %  {:.0} s",
+            "cases {}  single {:.0} % ({})  pairs {:.0} % ({})  null {:.0} % ({})  location {:.0} % (named cell alone {:.0} %, near-ties {:.0} %)  median shrink {:.0} %  {:.0} s",
             ev.cases,
             100.0 * ev.single_effect_accuracy,
             ev.single_cases,
@@ -274,6 +278,8 @@ fn run_evaluate(a: EvaluateArgs) -> anyhow::Result<()> {
             100.0 * ev.null_correct_rate,
             ev.null_cases,
             100.0 * ev.location_accuracy,
+            100.0 * ev.location_top_accuracy,
+            100.0 * ev.location_tie_rate,
             100.0 * ev.median_heldout_shrink,
             ev.wall_seconds
         );
