@@ -493,6 +493,33 @@ fn path_time_scaling_brings_the_spec_elbow_into_the_envelopes() {
     assert!(off.max_abs_dr_m > 2.0 * CM && off.min_gamma < 0.5, "off: Δr {} γ {}", off.max_abs_dr_m, off.min_gamma);
 }
 
+#[test]
+fn the_overrun_gain_schedule_reduces_the_lowering_boom_ripple_under_the_limiter() {
+    // flow-low on hifi (rate mode, 15 L/min, γ ≥ 0.40): with the boom lowering under its
+    // weight the cap is ≈ 0 and the meter-out orifice sets the speed, ≈ 4/3 √(2.6 MPa / 1 MPa)
+    // ≈ 2.2 × the compensated map's flow gain (thesis §4.4.4: "K_flow ≫ 1"). Dividing G_CQ's
+    // flow error by that excess below 0.6 MPa of meter-in pressure: direction error while γ < 1
+    // measured max 15.8° → 8.6°, 95th percentile 7.4° → 5.3° (seeds 2–4: 17–23° → 9–11° max,
+    // 6.8–7.5° → 4.8–5.5° p95). Still above the 5° at its worst samples (documented).
+    let base = hifi("flow-low", Controller::PiLead);
+    let mut req = ScenarioRequest::new("flow-low", Fidelity::Hifi, Controller::PiLead, RegulatorChoice::Els);
+    req.supervisor = Some(SupervisorConfig { overrun_gain_schedule_pa: Some(0.6e6), ..SupervisorConfig::default() });
+    let sched = run_req(&req).metrics;
+    let deg = |x: f64| x.to_degrees();
+    eprintln!(
+        "direction while γ < 1: max {:.2}° → {:.2}°, p95 {:.2}° → {:.2}°",
+        deg(base.max_direction_error_rad),
+        deg(sched.max_direction_error_rad),
+        deg(base.p95_direction_error_rad),
+        deg(sched.p95_direction_error_rad)
+    );
+    assert!(sched.direction_samples > 1000 && sched.min_gamma < 0.5, "the limiter acts: γ {}", sched.min_gamma);
+    assert!(sched.max_direction_error_rad < 0.7 * base.max_direction_error_rad);
+    assert!(sched.p95_direction_error_rad < 0.8 * base.p95_direction_error_rad);
+    // P_s still held at the floor by the limiter
+    assert!(sched.min_ps_smoothed_pa >= 3.5e6, "P_s {}", sched.min_ps_smoothed_pa);
+}
+
 /// `flow-low` on the hifi plant with an effect spec applied on top of the defaults.
 fn flow_low_hifi_with(spec: &str) -> Metrics {
     let mut req = ScenarioRequest::new("flow-low", Fidelity::Hifi, Controller::PiLead, RegulatorChoice::Els);

@@ -175,6 +175,10 @@ pub struct SupervisorConfig {
     /// Smallest metering ΔP used to invert the orifice law without compensators (Pa): a lower
     /// measured ΔP would ask for an unbounded opening. Range (0, 5e6].
     pub min_orifice_dp_pa: f64,
+    /// Overrunning-load gain schedule (boom/stick/bucket): below this meter-in port pressure
+    /// (Pa) the flow error into G_CQ is divided by the meter-out orifice's excess flow gain
+    /// (`supervisor::overrun_gain`). `None` (default) = off. Range (0, 5e6].
+    pub overrun_gain_schedule_pa: Option<f64>,
     /// Relief-valve map; absent → [`ReliefMap::nominal`] (Fig. 4.13–4.14) until calibrated.
     pub relief_map: Option<ReliefMap>,
 }
@@ -194,6 +198,7 @@ impl Default for SupervisorConfig {
             constant_pressure_pa: 8e6,
             pressure_compensated: true,
             min_orifice_dp_pa: 0.3e6,
+            overrun_gain_schedule_pa: None,
             relief_map: None,
         }
     }
@@ -293,6 +298,9 @@ impl SupervisorConfig {
             self.min_orifice_dp_pa > 0.0 && self.min_orifice_dp_pa <= 5e6,
             "(0, 5e6] Pa",
         )?;
+        if let Some(p) = self.overrun_gain_schedule_pa {
+            check("overrun_gain_schedule_pa", p, p > 0.0 && p <= 5e6, "(0, 5e6] Pa")?;
+        }
         if let Some(m) = &self.relief_map {
             m.validate()?;
         }

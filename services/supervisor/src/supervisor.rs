@@ -120,9 +120,32 @@ pub struct Supervisor {
     constant_pressure_pa: f64,
     compensated: bool,
     k_p: f64,
+    /// Meter-in pressure below which the overrunning-load gain schedule acts (off if `None`).
+    overrun_pa: Option<f64>,
     needs_init: bool,
     faults: FaultCounts,
     trace: CycleTrace,
+}
+
+/// Overrunning-load gain schedule (config `overrun_gain_schedule_pa`): the factor by which the
+/// section's effective flow gain exceeds the compensated nominal one when the load pulls the
+/// cylinder (the boom lowering under its weight). With the meter-in port near zero pressure the
+/// speed is set by the meter-out orifice through the same K_q(x), Q_out = K_q(x) √(P_out − 0):
+/// against the compensated meter-in Q_in = K_q(x) √ΔP_margin the cylinder moves
+/// f = (A_in/A_out) √(P_out/ΔP_margin) times faster for the same spool (≈ 2.2 for the JD 47 boom
+/// at P_r ≈ 2.6 MPa) — the "K_flow ≫ 1" by which thesis §4.4.4 explains the boom's ripple with
+/// PI-lead. The flow error is divided by 1 + w (f − 1), w = 1 − P_in/threshold ∈ [0, 1], so the
+/// loop gain K_flow · K_Q stays near its design value; 1 otherwise (f ≤ 1, at rest, P_in above).
+#[inline]
+fn overrun_gain(v_star: f64, p_cap: f64, p_rod: f64, ar: CylinderAreas, margin_pa: f64, threshold_pa: f64) -> f64 {
+    if v_star == 0.0 || !(threshold_pa > 0.0) || !(margin_pa > 0.0) {
+        return 1.0;
+    }
+    let (p_in, p_out, ratio) =
+        if v_star > 0.0 { (p_cap, p_rod, ar.cap_m2 / ar.rod_m2) } else { (p_rod, p_cap, ar.rod_m2 / ar.cap_m2) };
+    let f = ratio * (p_out.max(0.0) / margin_pa).sqrt();
+    let w = (1.0 - p_in / threshold_pa).clamp(0.0, 1.0);
+    if f > 1.0 && f.is_finite() { 1.0 + w * (f - 1.0) } else { 1.0 }
 }
 
 fn machine_err(field: &'static str, value: f64, why: &'static str) -> SupervisorError {
@@ -220,6 +243,7 @@ impl Supervisor {
             constant_pressure_pa: config.constant_pressure_pa,
             compensated: config.pressure_compensated,
             k_p: config.k_p,
+            overrun_pa: config.overrun_gain_schedule_pa,
             needs_init: true,
             faults: FaultCounts::default(),
             trace: CycleTrace::default(),
@@ -361,7 +385,17 @@ impl Supervisor {
         out.header = SampleHeader::new(ServiceId::Supervisor);
         for (i, a) in self.actuators.iter_mut().enumerate() {
             let q_cmd = gamma * tr.q_req_m3s[i];
-            let e_q = q_cmd - a.vel2flow.flow(tr.v_f[i], jac);
+            let mut e_q = q_cmd - a.vel2flow.flow(tr.v_f[i], jac);
+            if let (Some(th), Vel2Flow::Cylinder(ar)) = (self.overrun_pa, a.vel2flow) {
+                e_q /= overrun_gain(
+                    tr.v_dc_star[i],
+                    sensors.cap_pressure_pa[i],
+                    sensors.rod_pressure_pa[i],
+                    ar,
+                    a.map.valve().compensator_margin_pa,
+                    th,
+                );
+            }
             let limits = FlowLimits::for_direction(tr.v_dc_star[i], a.rated_flow_m3s, a.rated_flow_m3s);
             let q_in = a.compensator.step(e_q, q_cmd, limits);
             let sc =
@@ -387,5 +421,47 @@ impl Supervisor {
         out.p_sd_mwmf_pa = p_request;
         self.trace = tr;
         out
+    }
+}
+
+#[cfg(test)]
+mod overrun_tests {
+    use super::*;
+
+    #[test]
+    fn overrun_gain_is_the_meter_out_excess_only_when_the_load_pulls() {
+        // JD 47 boom: 3.0 × 1.5 in, A_c/A_r = 4/3; ΔP_margin 1 MPa
+        let m = Machine::jd47();
+        let c = m.cylinder(CylinderId::Boom);
+        let ar = CylinderAreas { cap_m2: c.cap_area_m2, rod_m2: c.rod_area_m2 };
+        let th = 0.6e6;
+        // lowering under its weight: cap at 0, weight on the rod oil at 2.6 MPa → f = 4/3 √2.6
+        let f = overrun_gain(0.01, 0.0, 2.6e6, ar, 1e6, th);
+        assert!((f - 4.0 / 3.0 * 2.6f64.sqrt()).abs() < 1e-9, "{f}");
+        // blended out as the meter-in pressure rises to the threshold
+        let half = overrun_gain(0.01, 0.3e6, 2.6e6, ar, 1e6, th);
+        assert!((half - (1.0 + 0.5 * (f - 1.0))).abs() < 1e-9, "{half}");
+        assert_eq!(overrun_gain(0.01, 0.6e6, 2.6e6, ar, 1e6, th), 1.0);
+        // at rest, a driving load (meter-in pressurised), a low back pressure (f ≤ 1): no change
+        assert_eq!(overrun_gain(0.0, 0.0, 2.6e6, ar, 1e6, th), 1.0);
+        assert_eq!(overrun_gain(-0.01, 0.0, 2.0e6, ar, 1e6, th), 1.0, "retracting, rod side pressurised");
+        assert_eq!(overrun_gain(0.01, 0.0, 0.3e6, ar, 1e6, th), 1.0);
+        // retracting with the load pulling in (rod side at 0, cap holding): A_r/A_c √(P_c/ΔP)
+        let g = overrun_gain(-0.01, 4.0e6, 0.0, ar, 1e6, th);
+        assert!((g - 0.75 * 2.0).abs() < 1e-9, "{g}");
+        // non-finite pressures never give a non-finite divisor
+        assert!(overrun_gain(0.01, f64::NAN, f64::NAN, ar, 1e6, th).is_finite());
+    }
+
+    #[test]
+    fn overrun_schedule_threshold_is_validated() {
+        let mut c = SupervisorConfig { overrun_gain_schedule_pa: Some(-1.0), ..SupervisorConfig::default() };
+        assert!(c.validate().unwrap_err().to_string().contains("overrun_gain_schedule_pa"));
+        c.overrun_gain_schedule_pa = Some(f64::NAN);
+        assert!(c.validate().is_err());
+        c.overrun_gain_schedule_pa = Some(0.6e6);
+        assert!(c.validate().is_ok());
+        let t = SupervisorConfig::from_toml_str("overrun_gain_schedule_pa = 6e5\n").unwrap();
+        assert_eq!(t.overrun_gain_schedule_pa, Some(6e5));
     }
 }
