@@ -3,19 +3,23 @@
 //!
 //! | name | source | what it shows | thesis |
 //! |---|---|---|---|
-//! | `elbow`, `arc` | SPEC §4 paths through the planner | task/cylinder tracking envelopes, P-only vs PI-lead | Fig. 4.35–4.37 |
+//! | `elbow`, `arc` | SPEC §4 paths through the planner, time-scaled under the flow limiter by default | task/cylinder tracking envelopes, P-only vs PI-lead | Fig. 4.35–4.37 |
 //! | `elbow-slow` | the Elbow with its second leg in 7 s | the envelopes where the flow suffices (see below) | Fig. 4.36 |
 //! | `boom-sine-cl` | boom sine 5 cm, 0.25 Hz in cylinder space | P_s under each regulator; sustained oscillation under hydro-mechanical LS | Fig. 4.11, 4.21 |
-//! | `flow-low`, `flow-low-no-limiter` | fast diagonal wrist cycles in resolved rate mode at idle pump flow (15 L/min) | P_s collapse without the limiter; γ keeps P_s and the direction | Fig. 4.15–4.19 |
+//! | `flow-low`, `flow-low-no-limiter` | fast diagonal wrist cycles in resolved rate mode at idle pump flow (15 L/min), not time-scaled | P_s collapse without the limiter; γ keeps P_s and the direction | Fig. 4.15–4.19 |
 //! | `flow-high`, `flow-high-no-limiter` | the same at rated pump flow (35 L/min) | the limiter is rarely active | Fig. 4.20 |
 //! | `direction-change`, `direction-change-no-dead-zone` | boom retract → extend → rest | limit cycle without the input dead-zone | Fig. 4.34 |
 //! | `boom-ramp` | boom triangle at 3 cm/s, K_flow = 0.8 unless given | zero ramp error with PI-lead, Δ/((1+Δ)K_p) with P-only | Fig. 4.33, Eq. 4.52 |
 //!
 //! On the JD 47 machine file the SPEC Elbow's second leg (r 210 → 140 cm in 5 s, minimum
 //! jerk) asks for 31.5 L/min of pump-fed flow at its peak (stick 24.2 L/min), more than the
-//! 35 − 10 = 25 L/min the flow limiter allows at rated pump flow with Q_min = 10 L/min: γ falls to
-//! ≈ 0.36 and the tracking error grows to several cm whatever the controller. `elbow-slow`
-//! (7 s) stays within the limit.
+//! 35 − 10 = 25 L/min the flow limiter allows at rated pump flow with Q_min = 10 L/min. Played
+//! at its own pace (`time_scaling: Some(false)`, `--time-scaling off`) γ falls to ≈ 0.37 and the
+//! wrist lags its path by several cm whatever the controller. With path time-scaling
+//! ([`crate::time_scaling`], the default for `elbow`, `elbow-slow`, `arc`) the path is slowed
+//! to σ ≥ 0.69 (0.82 s longer on hifi), γ stays 1 and the envelopes hold against the slowed
+//! reference; `elbow-slow` (7 s) stays within the limit either way. The flow-* cycles are not
+//! time-scaled by default: they exist to show the limiter acting.
 //!
 //! The flow-limiter cycles are sent in rate mode, as a joystick or a rate-mode handle would send
 //! them: in position mode a path the limited machine cannot follow runs away from it,
