@@ -37,7 +37,7 @@
 //! handle that is not engaged, or `MotionMode::Hold`, gives Hold without a fault. `step` never
 //! panics and never allocates.
 
-use henre_force::{BucketForceEstimator, ForceError, ForceParams, LoadCell};
+use henre_force::{BucketForceEstimator, ForceError, ForceParams, LoadCell, WrenchPoint};
 use henre_haptic::passivity::{EnvironmentPort, HumanPort, PassivityObserver};
 use henre_machine::{ControlPoint, GradientIk, Machine, TaskPose, wrap_angle};
 use henre_shared_types::{
@@ -250,7 +250,7 @@ impl Planner {
             self.trace.estimate_valid = false;
             return self.hold();
         }
-        self.estimate(sensors);
+        self.estimate(sensors, control_point(haptic.flags));
         // 2 — interpret
         let point = match self.interpret(haptic) {
             Intent::Hold => return self.hold(),
@@ -311,7 +311,7 @@ impl Planner {
 
     /// Stage 1b: rod speeds from the filtered difference of the measured actuators, and the
     /// pressure-based estimate F̂_e (Eq. 5.36–5.38) at the measured joints.
-    fn estimate(&mut self, sensors: &SensorFrame) {
+    fn estimate(&mut self, sensors: &SensorFrame, point: ControlPoint) {
         let y = sensors.position;
         let dt = self.config.period_s;
         let alpha = dt / (self.config.rate_filter_s + dt);
@@ -332,21 +332,45 @@ impl Planner {
         let cell = (self.config.shaping.force_source == ForceSource::LoadCell
             && sensors.valid & sensor_bits::LOAD_CELL != 0)
             .then_some(&sensors.load_cell_n);
-        self.trace.shaping_force = self.shaping_force(cell);
+        self.trace.shaping_force = self.shaping_force(cell, point);
     }
 
-    /// F_e for shaping and feed-forward from the configured source. The load cell (readings in
-    /// the simulated plant's stick-frame convention, [`LoadCell::stick_frame_force`]) gives
-    /// F_r, F_z; τ_φ stays the pressure estimate's.
-    fn shaping_force(&self, sensors_load_cell: Option<&[f64; 3]>) -> [f64; 3] {
+    /// F_e for shaping, feed-forward and the feedback's `bucket_force` from the configured
+    /// source, as the wrench at the command's control point `point`: F_r, F_z and the moment τ_φ
+    /// about that point — the force that pairs with the task velocity v_dc = [ṙ, ż, φ̇] of that
+    /// point (power F·v). The estimator reports τ_φ about its own `estimator.point`; with the
+    /// wrist as control point and the estimate at the tip, a tip force F adds its lever:
+    /// τ_wrist = τ_tip + a4 (F_r sin φ − F_z cos φ) (the tip is P03 − a4 (cos φ, sin φ)).
+    /// Without it a bucket curl that drives the tip into an object is not seen by β_φ at all
+    /// (the soil's torque about the tip is small), and the machine keeps pushing. The load cell
+    /// (readings in the simulated plant's stick-frame convention,
+    /// [`LoadCell::stick_frame_force`]) gives F_r, F_z; τ_φ stays the pressure estimate's.
+    fn shaping_force(&self, sensors_load_cell: Option<&[f64; 3]>, point: ControlPoint) -> [f64; 3] {
         let est = self.trace.force_estimate;
+        let mut f = est;
         if let Some(cell) = sensors_load_cell
-            && let Some(f) = self.load_cell.stick_frame_force(&self.trace.measured_joints, cell)
-            && f.iter().all(|v| v.is_finite())
+            && let Some(c) = self.load_cell.stick_frame_force(&self.trace.measured_joints, cell)
+            && c.iter().all(|v| v.is_finite())
         {
-            return [f[0], f[1], est[2]];
+            f = [c[0], c[1], est[2]];
         }
-        est
+        // moment transfer from the estimator's point to the control point (same F_r, F_z)
+        let lever = |p: ControlPoint| match p {
+            ControlPoint::Proximal => 0.0,
+            ControlPoint::Distal => self.machine.dh.a4_m,
+        };
+        let from = match self.config.estimator.point {
+            WrenchPoint::Wrist => ControlPoint::Proximal,
+            WrenchPoint::Tip => ControlPoint::Distal,
+        };
+        let a = lever(from) - lever(point);
+        if a != 0.0 {
+            // θ2 + θ3 + θ4 = φ + π: the Jacobian's row of θ4, −a4 sin(θ234) F_r + a4 cos(θ234) F_z
+            let q = &self.trace.measured_joints;
+            let (s24, c24) = (q[1] + q[2] + q[3]).sin_cos();
+            f[2] += a * (-s24 * f[0] + c24 * f[1]);
+        }
+        f
     }
 
     /// Stage 6: the controller in force, v_dc = v_b + k_p (x_b − x_m) (Eq. 7.1) in (r, z, φ),

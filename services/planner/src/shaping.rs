@@ -10,6 +10,8 @@
 //! v″_dc = β v_dc                                                            (7.11)
 //! ```
 //!
+//! ‖v_dc‖ enters Eq. 7.9 up to V_max ([`stall_force`]): F_stall ≤ F_max.
+//!
 //! F_e is the force the bucket exerts on the environment (positive v_dc·F_e: the backhoe does
 //! work on the soil). β is computed once for (r, z) jointly, so the direction of the command
 //! is kept, and once for φ with the bucket torque τ_φ and a stall torque of the same form
@@ -107,10 +109,15 @@ impl ShapingConfig {
     }
 }
 
-/// F_stall = F_max √(‖v_dc‖ / V_max) (Eq. 7.9).
+/// F_stall = F_max √(‖v_dc‖ / V_max) (Eq. 7.9), with ‖v_dc‖ taken up to V_max: F_max is the
+/// stall force of the open-centre machine at full command (its pump's maximum pressure), so the
+/// curve ends there. v_dc includes the position term k_p (x_b − x_m), which grows without bound
+/// while the bucket is held by an object and the handle is pushed on; without the cap a harder
+/// push would raise the stall force (at 1.2 m/s, 1.55 F_max) and "full" would not limit the force
+/// on an object near its 5 kN.
 #[inline]
 pub fn stall_force(max_force: f64, speed: f64, max_speed: f64) -> f64 {
-    max_force * (speed.abs() / max_speed).sqrt()
+    max_force * (speed.abs() / max_speed).min(1.0).sqrt()
 }
 
 /// β of Eq. 7.10 for a velocity command `v` and a force `f` (same space, any dimension ≤ 2),
@@ -169,6 +176,11 @@ mod tests {
         assert_eq!(beta(&[0.0, 0.0], &[1000.0, 0.0], 5000.0, 0.5), 1.0);
         // NaN → stop
         assert_eq!(beta(&[f64::NAN, 0.0], &[1.0, 0.0], 5000.0, 0.5), 0.0);
+        // beyond V_max the stall force stays F_max: a harder push (a larger position error in
+        // v_dc) does not buy more force
+        assert_eq!(stall_force(5000.0, 1.5, 0.5), 5000.0);
+        assert_eq!(beta(&[-2.0, 0.0], &[-5000.0, 0.0], 5000.0, 0.5), 0.0);
+        assert!((beta(&[-2.0, 0.0], &[-2500.0, 0.0], 5000.0, 0.5) - 0.5).abs() < 1e-12);
     }
 
     #[test]

@@ -41,6 +41,89 @@ fn frame_with_wrench(m: &Machine, q: &[f64; 4], f: [f64; 3], seq: u64) -> Sensor
     fr
 }
 
+/// The moment of a tip force (F_r, F_z) about the wrist: the tip is P03 − a4 (cos φ, sin φ), so a
+/// bucket rotation φ̇ at a fixed wrist moves the tip by a4 (sin φ, −cos φ) φ̇.
+fn lever_moment(m: &Machine, q: &[f64; 4], f_r: f64, f_z: f64) -> f64 {
+    let phi = m.forward(q, henre_machine::ControlPoint::Proximal).phi;
+    m.dh.a4_m * (f_r * phi.sin() - f_z * phi.cos())
+}
+
+/// τ_φ about the wrist of the tip wrench `f = [F_r, F_z, τ_tip]`.
+fn wrist_torque(m: &Machine, q: &[f64; 4], f: [f64; 3]) -> f64 {
+    f[2] + lever_moment(m, q, f[0], f[1])
+}
+
+/// τ_φ for shaping (and feed-forward and `bucket_force`) is the moment about the command's
+/// control point, the one v_dc's φ̇ belongs to: a tip estimate moved to the wrist equals the
+/// estimator's own wrist wrench, and the other way round; F_r, F_z are unchanged.
+#[test]
+fn shaping_force_is_the_wrench_at_the_control_point() {
+    let m = Machine::jd47();
+    let q = joints_at(&m, 1.9, 0.4, PHI);
+    let want = [-6000.0, 800.0, 100.0];
+    let at = |point: WrenchPoint, distal: bool| {
+        let cfg = PlannerConfig {
+            estimator: henre_force::EstimatorConfig { point, ..Default::default() },
+            ..PlannerConfig::default()
+        };
+        let mut p = Planner::new(&cfg, &m).unwrap();
+        let mut h = command([0.0, 1.9, 0.4, PHI], [0.0; 4], true, 1);
+        if distal {
+            h.flags |= haptic_flags::DISTAL;
+        }
+        p.step(&frame_with_wrench(&m, &q, want, 1), &h);
+        (p.trace().force_estimate, p.trace().shaping_force)
+    };
+    let (est_tip, wrist_from_tip) = at(WrenchPoint::Tip, false);
+    let (est_wrist, wrist_from_wrist) = at(WrenchPoint::Wrist, false);
+    let (_, tip_from_tip) = at(WrenchPoint::Tip, true);
+    let (_, tip_from_wrist) = at(WrenchPoint::Wrist, true);
+    let tol = 1e-6 * 6000.0;
+    // the estimator's own wrenches: the tip one is `want`, the wrist one carries the lever
+    assert!((est_tip[2] - want[2]).abs() < tol, "{est_tip:?}");
+    assert!((est_wrist[2] - wrist_torque(&m, &q, want)).abs() < tol, "{est_wrist:?}");
+    assert!((est_wrist[2] - est_tip[2]).abs() > 1000.0, "a 6 kN tip force has a lever: {est_wrist:?}");
+    for (got, exp) in [
+        (wrist_from_tip, est_wrist),
+        (wrist_from_wrist, est_wrist),
+        (tip_from_tip, est_tip),
+        (tip_from_wrist, est_tip),
+    ] {
+        for i in 0..3 {
+            assert!((got[i] - exp[i]).abs() < tol, "{got:?} vs {exp:?}");
+        }
+    }
+}
+
+/// A bucket curl that drives the tip into an object (wrist held, tip force towards the machine)
+/// is work on the environment: β_φ yields (0 at this force with full), and curling the other way
+/// is not shaped. With τ_φ about the tip (the soil model's point, ≈ 0 for a point contact) the
+/// curl would have gone on at β_φ = 1 — what let "full" push a buried object to the relief
+/// pressure in the dig study.
+#[test]
+fn a_curl_into_an_object_is_shaped() {
+    let m = Machine::jd47();
+    let q = joints_at(&m, 1.9, 0.4, PHI);
+    // the tip pushes 6 kN towards the machine (−r), no moment about the tip
+    let f_tip = [-6000.0, 0.0, 0.0];
+    // φ̇ < 0 moves the tip by a4 (sin φ, −cos φ) φ̇: towards −r, into the force
+    let curl = |rate: f64| {
+        let mut p = Planner::new(&PlannerConfig::default(), &m).unwrap();
+        let mut beta = [1.0; 2];
+        for k in 1..=50u64 {
+            let x = [0.0, 1.9, 0.4, PHI + rate * (k - 1) as f64 * 1e-3];
+            let mut h = command(x, [0.0, 0.0, 0.0, rate], true, k);
+            h.controller = ShapingController::Full as u32;
+            let (_, fb) = p.step(&frame_with_wrench(&m, &q, f_tip, k), &h);
+            beta = fb.beta;
+        }
+        beta
+    };
+    assert!(PHI.sin() > 0.5);
+    assert_eq!(curl(-0.3)[1], 0.0, "curling into the object stalls the bucket");
+    assert_eq!(curl(0.3)[1], 1.0, "curling away is not shaped");
+}
+
 #[test]
 fn the_estimate_in_the_cycle_reads_the_wrench_the_pressures_carry() {
     let m = Machine::jd47();
@@ -54,8 +137,12 @@ fn the_estimate_in_the_cycle_reads_the_wrench_the_pressures_carry() {
     for i in 0..3 {
         assert!((got[i] - want[i]).abs() < 1e-6 * 3000.0, "{got:?} vs {want:?}");
     }
-    assert_eq!(fb.bucket_force, got, "reported to the haptic side");
+    // reported to the haptic side at the command's control point (the wrist here): F_r, F_z
+    // as estimated, τ_φ about the wrist (see the moment-transfer test below)
     assert_eq!(p.config().estimator.point, WrenchPoint::Tip);
+    assert_eq!(fb.bucket_force[..2], got[..2], "reported to the haptic side");
+    assert_eq!(fb.bucket_force, p.trace().shaping_force);
+    assert!((fb.bucket_force[2] - wrist_torque(&m, &q, want)).abs() < 1e-6 * 3000.0, "{fb:?}");
     // no valid pressures: the zero wrench, counted in the estimator, the planner keeps running
     let mut bad = f;
     bad.valid &= !henre_shared_types::sensor_bits::CAP_PRESSURE;
@@ -357,12 +444,17 @@ fn load_cell_source_uses_the_load_cell_when_valid_else_the_estimate() {
     let mut p = Planner::new(&cfg, &m).unwrap();
     let (_, fb) = p.step(&f, &command(x, [0.0; 4], true, 1));
     let cell = henre_force::LoadCell::new(&m).stick_frame_force(&p.trace().measured_joints, &f.load_cell_n).unwrap();
-    assert_eq!(fb.bucket_force, [cell[0], cell[1], p.trace().force_estimate[2]]);
+    // F_r, F_z from the load cell; τ_φ the estimate's, moved to the wrist with the cell's force
+    let tau = p.trace().force_estimate[2] + lever_moment(&m, &q, cell[0], cell[1]);
+    assert_eq!(fb.bucket_force[..2], cell[..2]);
+    assert!((fb.bucket_force[2] - tau).abs() < 1e-9 * 4000.0, "{fb:?} vs τ {tau}");
     assert_eq!(p.trace().shaping_force, fb.bucket_force);
     // the frame does not flag the load cell: the pressure estimate
     f.valid &= !henre_shared_types::sensor_bits::LOAD_CELL;
     let (_, fb) = p.step(&f, &command(x, [0.0; 4], true, 2));
-    assert_eq!(fb.bucket_force, p.trace().force_estimate);
+    let est = p.trace().force_estimate;
+    assert_eq!(fb.bucket_force[..2], est[..2]);
+    assert!((fb.bucket_force[2] - est[2] - lever_moment(&m, &q, est[0], est[1])).abs() < 1e-9 * 4000.0);
 }
 
 /// §7.5 in the planner: the bucket keeps moving out against a 5 kN tip force (work on the
