@@ -5,7 +5,8 @@
 //! the boom.
 //!
 //! `cargo run -p henre-closed-loop --example dir_study -- SCENARIO [kq=K] [wf=HZ] [zeta=Z] [kp=K]
-//! [ponly] [ovr=PA] [seed=N]` (`ovr=`: `overrun_gain_schedule_pa`). Panics on bad arguments.
+//! [ponly] [ovr=PA] [seed=N] [pump=FRACTION [hydromech]] [nolim]` (`ovr=`: `overrun_gain_schedule_pa`;
+//! `pump=`: engine speed as a fraction of rated, `hydromech`: the PVG's LS regulator with it). Panics on bad arguments.
 use henre_closed_loop::scenario::{Controller, RegulatorChoice, ScenarioRequest, run_scenario};
 use henre_machine::Machine;
 use henre_sim_plant::Fidelity;
@@ -20,6 +21,9 @@ fn main() {
         }
         if let Some(v) = a.strip_prefix("wf=") {
             sup.state_filter.cutoff_hz = v.parse().unwrap();
+        }
+        if a == "nolim" {
+            sup.flow_limiter.enabled = false;
         }
         if a == "ponly" {
             req.controller = Controller::POnly;
@@ -36,7 +40,29 @@ fn main() {
     }
     req.supervisor = Some(sup);
     let seed = args.iter().find_map(|a| a.strip_prefix("seed=")).map_or(1, |v| v.parse().unwrap());
-    let (_, o) = run_scenario(&req, &m, seed, None).unwrap();
+    let pump: Option<f64> = args.iter().find_map(|a| a.strip_prefix("pump=")).map(|v| v.parse().unwrap());
+    let o = match pump {
+        None => run_scenario(&req, &m, seed, None).unwrap().1,
+        Some(p) => {
+            if args.iter().any(|a| a == "hydromech") {
+                req.regulator = RegulatorChoice::HydroMech;
+            }
+            let mut sc = henre_closed_loop::scenario::build(&req, &m).unwrap();
+            sc.config.valve_io.pump_speed = p;
+            let opts = henre_closed_loop::RunOptions { settle_s: 1.0, ..Default::default() };
+            henre_closed_loop::run::run(
+                &sc.config,
+                &m,
+                seed,
+                sc.source.as_mut(),
+                &mut henre_sim_plant::NoEnvironment,
+                &opts,
+            )
+            .unwrap()
+        }
+    };
+    let pk = &o.metrics.ps_peak;
+    eprintln!("P_s peak {:.3} MPa @ {:.2} Hz", pk.amplitude * 1e-6, pk.frequency_hz);
     let x = &o.metrics;
     eprintln!(
         "dir max {:.2} p95 {:.2} n {} | unlimited max {:.2} p95 {:.2} | gmin {:.3} ps {:.3}/{:.3} dy {:.4?} dr {:.4} dz {:.4}",
