@@ -2,12 +2,40 @@
 //! accounting.
 //!
 //! # Real time
-//! Tick `k` is the period `[k·T, (k+1)·T)` of `CLOCK_MONOTONIC` (every process agrees on it).
-//! [`Cycle::next`] sleeps with `clock_nanosleep(TIMER_ABSTIME)` to `k·T + phase`, then polls the
-//! awaited inputs, spinning (with `sched_yield`, so producers sharing the core run) until each
-//! holds a sample of tick ≥ `k − lag` or the spin budget ends; then the service steps with what it
-//! has (stale inputs are the components' business). A step that ends after the next wake-up time
-//! is a deadline miss; whole periods overrun are skipped and counted as misses.
+//! Tick `k` is the period `[k·T, (k+1)·T)` of `CLOCK_MONOTONIC` (every process agrees on it);
+//! a service's wake-up time is `k·T + phase`. Waiting is **event-driven**: every awaited input
+//! owns an iceoryx2 listener that its producer notifies after each publish (see [`crate::ipc`]),
+//! and a wait loops { poll every input; all satisfied → step; else block on the listener of the
+//! last unsatisfied input (inputs are listed upstream first) until the deadline }. No wake-up is lost (a notification that came
+//! while nobody waited is pending and ends the next wait at once: at worst one extra poll), and
+//! nothing spins, so a 2-core machine is not eaten by five stages spinning for each other.
+//!
+//! - A service with no awaited input that has events (the plant, the clock source; the watchdog,
+//!   haptic and recorder, which read the newest samples) sleeps with
+//!   `clock_nanosleep(TIMER_ABSTIME)` to its wake-up time and steps (after one poll).
+//! - A *follower* (an awaited input with events: valve-io, planner, supervisor) does **not**
+//!   sleep to the boundary first: it blocks on its inputs right after its previous step, until
+//!   they hold a sample of tick ≥ `k − lag` or the budget ends (`spin_us` after the wake-up time —
+//!   the name is historic: nothing spins). A lag-0 input cannot be satisfied before its
+//!   producer's tick `k` anyway, so this saves one wake-up per period and per stage; and so that a
+//!   stage never steps tick `k` before `k`'s wake-up time (e.g. a lag-1 input satisfied early),
+//!   it then sleeps to the wake-up time if that is still ahead.
+//! - When the budget ends first the service steps with what it has (stale inputs are the
+//!   components' business). After [`DEGRADE_AFTER`] consecutive timed-out waits (the producer is
+//!   dead or stopped) the budget shrinks to [`DEGRADED_SPIN_NS`], so the service's own outputs are
+//!   not delayed by a dead peer every period; one satisfied wait restores it. (Degrading after a
+//!   *single* timeout, as before the event-driven waits, made one late producer cascade into
+//!   runs of late cycles.)
+//! - Inputs without a listener (an implementation of [`Awaitable`] outside this crate, an event
+//!   service that is full) are polled with `sched_yield` in between, as before.
+//!
+//! Deadline misses: a step may start late inside its own period (after a long previous step or a
+//! late wake-up) and still counts — its inputs are there and its output still reaches the chain
+//! in time; valve-io's *late cycles* measure that end to end. A tick whose whole period has
+//! passed before the service got to it is skipped and counted as a **miss** (the service then
+//! steps the tick of the current period). (Before the event-driven waits a step that ended after
+//! the next wake-up time already counted as a miss *and* skipped that tick, so one late stage
+//! cost the chain a whole cycle.)
 //!
 //! # Lockstep
 //! The plant is the clock source: it has no trigger input and counts `k = 1, 2, …`. Every other
@@ -15,8 +43,9 @@
 //! it. A service steps tick `k` once each awaited input holds a sample of tick ≥ `k − lag`
 //! (lag 0: computed from tick `k`'s sensors; lag 1: feedback of the previous tick), and reads
 //! exactly the newest sample of tick ≤ `k − lag` ([`crate::Input::get`]), so what it computes does
-//! not depend on process speed: same seed ⇒ same samples. Waiting spins with `sched_yield`, then
-//! backs off to short sleeps; after `lockstep_stall_ms` of wall time it proceeds without the
+//! not depend on process speed: same seed ⇒ same samples. Waiting blocks on the listener of the
+//! last unsatisfied input (inputs without events — heartbeats — spin with `sched_yield`, then
+//! back off to short sleeps); after `lockstep_stall_ms` of wall time it proceeds without the
 //! input and counts a stall (a dead peer must not freeze the machine: the watchdog then holds it
 //! safe). Stamps are simulated time `k·T`. Before tick 1 the plant waits until every service of the
 //! deployment has sent a heartbeat ([`Cycle::barrier`]); heartbeats have an iceoryx2 history of 1
@@ -118,7 +147,8 @@ pub struct CycleTiming {
     pub period_ns: u64,
     /// Real time: wake-up offset after the boundary.
     pub phase_ns: u64,
-    /// Real time: spin budget for awaited inputs after the wake-up.
+    /// Real time: how long after the wake-up time awaited inputs are waited for (blocking on
+    /// their events; see the module docs).
     pub spin_ns: u64,
     /// Lockstep: wall time to wait for an input before proceeding without it.
     pub stall_ns: u64,
@@ -142,14 +172,21 @@ pub struct Cycle {
     stalls: u64,
     input_faults: u64,
     stopped: bool,
-    /// Real time: the previous wait of `next` / `await_inputs` timed out, so the next one only
-    /// spins briefly (a dead peer must not make us burn the spin budget every period).
-    next_missed: bool,
-    mid_missed: bool,
+    /// Real time: consecutive timed-out waits of `next` / `await_inputs`; from
+    /// [`DEGRADE_AFTER`] on the wait budget is only [`DEGRADED_SPIN_NS`] (a dead peer must not
+    /// delay our outputs every period).
+    next_timeouts: u32,
+    mid_timeouts: u32,
 }
 
-/// Real-time spin budget after a wait timed out (ns).
-const DEGRADED_SPIN_NS: u64 = 20_000;
+/// Real-time wait budget once the waits keep timing out (ns).
+pub const DEGRADED_SPIN_NS: u64 = 20_000;
+/// Consecutive timed-out real-time waits after which the budget is [`DEGRADED_SPIN_NS`].
+pub const DEGRADE_AFTER: u32 = 5;
+
+/// Lockstep: longest single block on a listener, so the stop flag and connections are
+/// looked at regularly.
+const LOCKSTEP_BLOCK_NS: u64 = 10_000_000;
 
 impl Cycle {
     pub fn new(
@@ -159,7 +196,7 @@ impl Cycle {
         stop: StopFlag,
         telemetry: Telemetry,
     ) -> Result<Self, IpcError> {
-        let heartbeat = ipc.output::<Heartbeat>(topic::HEARTBEAT, service)?;
+        let heartbeat = ipc.output_without_events::<Heartbeat>(topic::HEARTBEAT, service)?;
         Ok(Self {
             service,
             timing,
@@ -174,8 +211,8 @@ impl Cycle {
             stalls: 0,
             input_faults: 0,
             stopped: false,
-            next_missed: false,
-            mid_missed: false,
+            next_timeouts: 0,
+            mid_timeouts: 0,
         })
     }
 
@@ -292,26 +329,40 @@ impl Cycle {
     fn next_realtime(&mut self, inputs: &mut [&mut dyn Awaitable]) -> Result<Option<Tick>, IpcError> {
         let CycleTiming { period_ns: p, phase_ns, spin_ns, .. } = self.timing;
         let now = monotonic_ns();
-        let mut k = match self.last {
+        let next = match self.last {
             Some(l) => l + 1,
             None => (now.saturating_sub(phase_ns)) / p + 1,
         };
+        // the tick whose period (from its wake-up time on) we are in
+        let current = if now >= phase_ns { (now - phase_ns) / p } else { 0 };
+        let k = if self.last.is_some() && current > next {
+            // the previous step ended after the period of tick `next` was over: those ticks are
+            // skipped, a miss each. (A step that starts late *inside* its own period is not
+            // skipped: its inputs are there or about to be, and its output still counts.)
+            self.misses += current - next;
+            current
+        } else {
+            next
+        };
         let wake = k * p + phase_ns;
-        if self.last.is_some() && now > wake {
-            // The previous step ended after this tick's wake-up: a miss; whole periods are skipped.
-            let behind = (now - wake) / p;
-            self.misses += 1 + behind;
-            k += behind + 1;
+        let budget = if self.next_timeouts >= DEGRADE_AFTER { spin_ns.min(DEGRADED_SPIN_NS) } else { spin_ns };
+        let follower = inputs.iter().any(|i| i.has_events());
+        if !follower {
+            sleep_until_ns(wake);
         }
-        let wake = k * p + phase_ns;
-        sleep_until_ns(wake);
         if self.stop.is_set() {
             return Ok(None);
         }
-        let woke = monotonic_ns();
-        let budget = if self.next_missed { spin_ns.min(DEGRADED_SPIN_NS) } else { spin_ns };
-        self.next_missed = !self.wait_inputs(inputs, k, wake + budget, false)?;
-        Ok(Some(Tick::realtime(k, p, woke)))
+        let ok = self.wait_inputs(inputs, k, wake + budget, false)?;
+        if self.stop.is_set() {
+            return Ok(None);
+        }
+        self.next_timeouts = if ok { 0 } else { self.next_timeouts.saturating_add(1) };
+        if follower && monotonic_ns() < wake {
+            // never step tick k before its wake-up time
+            sleep_until_ns(wake);
+        }
+        Ok(Some(Tick::realtime(k, p, monotonic_ns())))
     }
 
     fn next_lockstep(&mut self, inputs: &mut [&mut dyn Awaitable]) -> Result<Option<Tick>, IpcError> {
@@ -362,17 +413,26 @@ impl Cycle {
                 return Ok(None);
             }
             let now = monotonic_ns();
-            if self.last.is_none() {
+            let block_ns = if self.last.is_none() {
                 // Not started yet: the clock source may not exist yet. Keep the connections fresh
                 // so late subscribers get our Starting heartbeat, and wait without a deadline.
                 if now - last_refresh > 10_000_000 {
                     self.heartbeat.update_connections();
                     last_refresh = now;
                 }
+                LOCKSTEP_BLOCK_NS
             } else if now >= deadline {
                 return Ok(None);
+            } else {
+                (deadline - now).min(LOCKSTEP_BLOCK_NS)
+            };
+            let blocked = match inputs.iter_mut().find(|i| i.is_trigger() && i.has_events()) {
+                Some(i) => i.wait_event(block_ns)?,
+                None => false,
+            };
+            if !blocked {
+                backoff(&mut iter, now - start);
             }
-            backoff(&mut iter, now - start);
         }
     }
 
@@ -398,10 +458,27 @@ impl Cycle {
             if now >= deadline_ns || self.stop.is_set() {
                 return Ok(false);
             }
-            if self.timing.mode == ClockMode::Realtime {
-                std::thread::yield_now();
-            } else {
-                backoff(&mut iter, now - start);
+            // block on the last unsatisfied input that has events (inputs are listed upstream
+            // first, e.g. the supervisor's [sensor frame, cylinder command]: the last is the one
+            // that comes latest, so one wake-up usually finds everything); the others are polled
+            // again when it returns (their notifications stay pending meanwhile). Only inputs
+            // without events left: poll with back-off.
+            let realtime = self.timing.mode == ClockMode::Realtime;
+            let block_ns = if realtime { deadline_ns - now } else { (deadline_ns - now).min(LOCKSTEP_BLOCK_NS) };
+            let first = inputs
+                .iter_mut()
+                .rev()
+                .find(|i| i.has_events() && !((skip_triggers && i.is_trigger()) || i.satisfied(k)));
+            let blocked = match first {
+                Some(i) => i.wait_event(block_ns)?,
+                None => false,
+            };
+            if !blocked {
+                if realtime {
+                    std::thread::yield_now();
+                } else {
+                    backoff(&mut iter, now - start);
+                }
             }
         }
     }
@@ -417,7 +494,7 @@ impl Cycle {
     ) -> Result<bool, IpcError> {
         let deadline = if tick.lockstep {
             monotonic_ns() + self.timing.stall_ns
-        } else if self.mid_missed {
+        } else if self.mid_timeouts >= DEGRADE_AFTER {
             (tick.boundary_ns() + offset_ns).min(monotonic_ns() + DEGRADED_SPIN_NS)
         } else {
             tick.boundary_ns() + offset_ns
@@ -428,7 +505,7 @@ impl Cycle {
                 self.stalls += 1;
             }
         } else {
-            self.mid_missed = !ok;
+            self.mid_timeouts = if ok { 0 } else { self.mid_timeouts.saturating_add(1) };
         }
         Ok(ok)
     }
@@ -520,10 +597,12 @@ mod tests {
         let mut hb = ipc.multi_input::<Heartbeat>(topic::HEARTBEAT, 0, 64).expect("sub");
         let first = c.next(&mut []).expect("next").expect("tick");
         let mut prev = first.k;
+        let mut before = first.k;
         for _ in 0..20 {
             let t = c.next(&mut []).expect("next").expect("tick");
             assert!(t.k > prev);
             assert!(t.wake_ns >= t.boundary_ns(), "woke before the boundary");
+            before = prev;
             prev = t.k;
         }
         // 20 cycles ≈ 20 ms: almost always consecutive even on a loaded machine
@@ -531,7 +610,8 @@ mod tests {
         hb.poll().expect("poll");
         let last = hb.newest(ServiceId::Watchdog).expect("heartbeats published");
         assert_eq!(last.state, ServiceState::Starting as u32);
-        assert_eq!(last.header.tick, prev - 1);
+        // the heartbeat sent by the last `next` is the one of the tick before (a miss skips ticks)
+        assert_eq!(last.header.tick, before);
     }
 
     #[test]
@@ -589,5 +669,83 @@ mod tests {
         let b = c.next(&mut []).expect("next").expect("tick");
         assert!(c.deadline_misses() >= 4, "misses {}", c.deadline_misses());
         assert!(b.k >= a.k + 5);
+    }
+
+    /// CPU time of the calling thread (ns).
+    fn thread_cpu_ns() -> u64 {
+        let mut ts = libc::timespec { tv_sec: 0, tv_nsec: 0 };
+        // SAFETY: a valid timespec pointer for the calling thread's CPU clock.
+        unsafe { libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &mut ts) };
+        ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64
+    }
+
+    /// A real-time follower blocks on its producer's notifications instead of spinning: it steps
+    /// tick k only after the producer published tick k (and never before k's boundary), and
+    /// burns almost no CPU while the producer is 300 µs late every period. (With the former
+    /// spin-wait the follower used ≈ the whole 300 µs of every period.)
+    #[test]
+    fn realtime_follower_blocks_on_events_instead_of_spinning() {
+        let (prefix, ipc) = ipc("ev");
+        let stop = StopFlag::new();
+        let p = prefix.as_str().to_string();
+        let stop2 = stop.clone();
+        let producer = std::thread::spawn(move || {
+            let ipc = Ipc::new(&p, "producer", None).expect("node");
+            let mut out = ipc.output::<SensorFrame>(topic::SENSOR_FRAME, ServiceId::ValveIo).expect("pub");
+            let mut k = monotonic_ns() / 1_000_000 + 1;
+            while !stop2.is_set() {
+                sleep_until_ns(k * 1_000_000 + 300_000);
+                out.publish(&mut SensorFrame::default(), &Tick::realtime(k, 1_000_000, monotonic_ns()), 0).expect("send");
+                k = (monotonic_ns() / 1_000_000).max(k) + 1;
+            }
+        });
+        let mut t = timing(ClockMode::Realtime);
+        t.spin_ns = 900_000;
+        let mut c = Cycle::new(&ipc, ServiceId::Planner, t, stop.clone(), Telemetry::default()).expect("cycle");
+        let mut input = ipc.input::<SensorFrame>(topic::SENSOR_FRAME, 0).expect("sub").awaited();
+        assert!(input.has_listener());
+        // settle: the producer's notifier connects to our listener at its next publish
+        for _ in 0..20 {
+            c.next(&mut [&mut input]).expect("next");
+        }
+        let (cpu0, wall0) = (thread_cpu_ns(), monotonic_ns());
+        let n = 100;
+        let mut fresh = 0;
+        for _ in 0..n {
+            let tick = c.next(&mut [&mut input]).expect("next").expect("tick");
+            assert!(tick.wake_ns >= tick.boundary_ns(), "stepped tick {} before its boundary", tick.k);
+            if input.get(&tick).is_some_and(|s| s.header.tick == tick.k) {
+                fresh += 1;
+                let stamp = input.get(&tick).expect("sample").header.stamp_ns;
+                assert!(tick.wake_ns >= stamp, "stepped before the sample of its tick was published");
+            }
+        }
+        let (cpu, wall) = (thread_cpu_ns() - cpu0, monotonic_ns() - wall0);
+        stop.set();
+        producer.join().expect("producer");
+        // on a loaded machine a few periods may be late; most must see their tick's sample
+        assert!(fresh >= n * 8 / 10, "{fresh} of {n} cycles saw the sample of their tick");
+        // waiting ≈ 30 % of the wall time: spinning would burn it, blocking costs a few µs a cycle
+        assert!(cpu < wall / 10, "follower used {cpu} ns CPU in {wall} ns");
+    }
+
+    /// A notification that arrives while nobody waits is not lost: the next wait returns at once.
+    #[test]
+    fn pending_notification_ends_the_next_wait_at_once() {
+        let (_prefix, ipc) = ipc("pend");
+        let mut out = ipc.output::<SensorFrame>(topic::SENSOR_FRAME, ServiceId::ValveIo).expect("pub");
+        let mut input = ipc.input::<SensorFrame>(topic::SENSOR_FRAME, 0).expect("sub").awaited();
+        out.publish(&mut SensorFrame::default(), &Tick::lockstep(1, 1_000_000), 0).expect("send");
+        let t0 = monotonic_ns();
+        assert!(input.wait_event(500_000_000).expect("wait"));
+        assert!(monotonic_ns() - t0 < 100_000_000, "a pending notification must end the wait at once");
+        // consumed: the next wait times out
+        let t0 = monotonic_ns();
+        assert!(input.wait_event(20_000_000).expect("wait"));
+        assert!(monotonic_ns() - t0 >= 15_000_000, "no notification pending: the wait blocks");
+        // an input without events does not block
+        let mut plain = ipc.input::<SensorFrame>(topic::SENSOR_FRAME, 0).expect("sub");
+        assert!(!plain.has_events());
+        assert!(!plain.wait_event(20_000_000).expect("wait"));
     }
 }

@@ -11,7 +11,14 @@
 //!   reads does not depend on how fast a peer is), and simply the newest one in real time.
 //! - [`MultiInput`] does the same per publishing service (heartbeats).
 //! - [`Tap`] hands every received sample to a callback (the recorder).
-//! - [`Output`] stamps each sample's header with a [`Stamper`] and sends a copy.
+//! - [`Output`] stamps each sample's header with a [`Stamper`] and sends a copy, then notifies
+//!   the topic's iceoryx2 *event* service (`<topic>/ev`): every awaited [`Input`] owns a
+//!   listener on it, so a waiting cycle blocks in the kernel until its producer has published
+//!   instead of spinning ([`Awaitable::wait_event`], used by [`crate::cycle::Cycle`]). The event
+//!   protocol of iceoryx2 cannot lose a wake-up: a notification that arrives while nobody waits
+//!   stays pending (the next wait returns at once — at worst one extra poll), and while one is
+//!   pending further notifies cost the producer no system call. Heartbeats and taps have no
+//!   events (nothing blocks on them).
 //!
 //! Nothing here allocates after construction; hot-path errors carry only `&'static str`.
 
@@ -19,6 +26,8 @@ use core::fmt::Debug;
 
 use henre_shared_types as st;
 use iceoryx2::config::Config;
+use iceoryx2::port::listener::Listener;
+use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::port::update_connections::UpdateConnections;
@@ -74,25 +83,47 @@ pub enum IpcError {
     Send { topic: &'static str },
 }
 
+type EventFactory = iceoryx2::service::port_factory::event::PortFactory<ipc::Service>;
+
 fn setup_err(what: &'static str, name: &str, e: impl Debug) -> IpcError {
     IpcError::Setup { what, name: name.to_string(), message: format!("{e:?}") }
 }
 
-/// Port limits applied to every service (above the iceoryx2 defaults 2/8/20).
+/// Port limits applied to every service (above the iceoryx2 defaults 2/8/20), publish-subscribe
+/// and event alike.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct PortLimits {
     pub max_publishers: usize,
     pub max_subscribers: usize,
+    /// Nodes per service (publish-subscribe and event).
     pub max_nodes: usize,
     /// Largest subscriber buffer any subscriber may ask for (the recorder's).
     pub max_buffer: usize,
     pub history: usize,
+    /// Notifiers per event service (one per [`Output`] of the topic, plus restarted processes
+    /// whose dead predecessors are not cleaned up yet).
+    pub max_notifiers: usize,
+    /// Listeners per event service (one per awaited [`Input`] of the topic, plus restarts).
+    pub max_listeners: usize,
 }
 
 impl Default for PortLimits {
     fn default() -> Self {
-        Self { max_publishers: 16, max_subscribers: 16, max_nodes: 40, max_buffer: 512, history: 1 }
+        Self {
+            max_publishers: 16,
+            max_subscribers: 16,
+            max_nodes: 40,
+            max_buffer: 512,
+            history: 1,
+            max_notifiers: 16,
+            max_listeners: 16,
+        }
     }
+}
+
+/// Name of the event service of `topic`.
+pub fn event_service_name(topic: &str) -> String {
+    format!("{topic}/ev")
 }
 
 /// Subscriber buffer of a control input (newest few samples).
@@ -128,6 +159,8 @@ impl Ipc {
         ps.publisher_history_size = ps.publisher_history_size.max(limits.history);
         let ev = &mut config.defaults.event;
         ev.max_nodes = ev.max_nodes.max(limits.max_nodes);
+        ev.max_notifiers = ev.max_notifiers.max(limits.max_notifiers);
+        ev.max_listeners = ev.max_listeners.max(limits.max_listeners);
         let name = NodeName::new(node_name).map_err(|e| setup_err("node name", node_name, e))?;
         let node = NodeBuilder::new()
             .name(&name)
@@ -179,10 +212,48 @@ impl Ipc {
         Err(setup_err("open service", topic, last))
     }
 
+    /// The event service of `topic` (see the module docs), with the [`PortLimits`].
+    fn event_service(&self, topic: &str) -> Result<EventFactory, IpcError> {
+        let ev_name = event_service_name(topic);
+        let name = ServiceName::new(&ev_name).map_err(|e| setup_err("service name", &ev_name, e))?;
+        let l = self.limits;
+        let mut last = None;
+        for _ in 0..50 {
+            match self
+                .node
+                .service_builder(&name)
+                .event()
+                .max_notifiers(l.max_notifiers)
+                .max_listeners(l.max_listeners)
+                .max_nodes(l.max_nodes)
+                .open_or_create()
+            {
+                Ok(s) => return Ok(s),
+                Err(e) => {
+                    last = Some(e);
+                    std::thread::sleep(std::time::Duration::from_millis(10));
+                }
+            }
+        }
+        Err(setup_err("open event service", &ev_name, last))
+    }
+
     /// A control input on `topic` with the given lockstep lag (see [`Input`]).
     pub fn input<T: Sample>(&self, topic: &'static str, lag: u64) -> Result<Input<T>, IpcError> {
         let sub = self.subscriber::<T>(topic, INPUT_BUFFER)?;
-        Ok(Input { topic, sub, ring: Ring::new(), lag, trigger: false, awaited: false, received: 0, next_new: 0 })
+        let events = self.event_service(topic)?;
+        Ok(Input {
+            topic,
+            sub,
+            ring: Ring::new(),
+            lag,
+            trigger: false,
+            awaited: false,
+            received: 0,
+            next_new: 0,
+            events: Some(events),
+            listener: None,
+        })
     }
 
     /// A per-source input for a topic with many publishers (heartbeats).
@@ -215,11 +286,25 @@ impl Ipc {
             .map_err(|e| setup_err("create subscriber", topic, e))
     }
 
-    /// An output on `topic` published as `source`.
+    /// An output on `topic` published as `source`; every send notifies the topic's event service.
     pub fn output<T: Sample>(&self, topic: &'static str, source: ServiceId) -> Result<Output<T>, IpcError> {
+        let mut out = self.output_without_events::<T>(topic, source)?;
+        let ev = self.event_service(topic)?;
+        out.notifier = Some(ev.notifier_builder().create().map_err(|e| setup_err("create notifier", topic, e))?);
+        out._events = Some(ev);
+        Ok(out)
+    }
+
+    /// An output that sends samples without notifying anybody (heartbeats: nothing blocks on
+    /// them, and one notifier per service on one topic would only cost ports).
+    pub fn output_without_events<T: Sample>(
+        &self,
+        topic: &'static str,
+        source: ServiceId,
+    ) -> Result<Output<T>, IpcError> {
         let svc = self.service::<T>(topic)?;
         let publisher = svc.publisher_builder().create().map_err(|e| setup_err("create publisher", topic, e))?;
-        Ok(Output { topic, publisher, stamper: Stamper::new(source) })
+        Ok(Output { topic, publisher, stamper: Stamper::new(source), notifier: None, _events: None })
     }
 
     /// Remove the resources of dead nodes of this prefix (not for the 1 kHz path: file I/O).
@@ -345,6 +430,40 @@ pub trait Awaitable {
     fn is_trigger(&self) -> bool;
     /// Topic, for stall diagnostics.
     fn topic(&self) -> &'static str;
+    /// Whether [`Awaitable::wait_event`] can block on a notification of this input's producer.
+    fn has_events(&self) -> bool {
+        false
+    }
+    /// Block until the producer notifies (or a notification is pending) or `timeout_ns` has
+    /// passed; then the caller polls. Returns `false` without waiting when this input has no
+    /// listener (the caller then polls and backs off by itself). Spurious returns are allowed.
+    fn wait_event(&mut self, timeout_ns: u64) -> Result<bool, IpcError> {
+        let _ = timeout_ns;
+        Ok(false)
+    }
+}
+
+/// Shortest timeout handed to a listener's timed wait: the socket timeout has µs resolution
+/// and a zero timeout would block forever. Below it the wait only collects pending events.
+const MIN_BLOCK_NS: u64 = 2_000;
+
+/// Wait on `listener` (see [`Awaitable::wait_event`]).
+#[inline]
+fn wait_listener(listener: &Listener<ipc::Service>, timeout_ns: u64) -> bool {
+    let r = if timeout_ns < MIN_BLOCK_NS {
+        listener.try_wait(|_| {})
+    } else {
+        listener.timed_wait(|_| {}, core::time::Duration::from_nanos(timeout_ns))
+    };
+    match r {
+        Ok(_) => true,
+        // interrupted by a signal (SIGTERM: the stop flag) or a broken socket: return to polling,
+        // but do not spin if it keeps failing
+        Err(_) => {
+            std::thread::sleep(core::time::Duration::from_micros(20));
+            true
+        }
+    }
 }
 
 /// A control input: the newest few samples of one topic.
@@ -363,6 +482,10 @@ pub struct Input<T: Sample> {
     received: u64,
     /// Push index of the first sample not yet handed out by [`Input::for_each_new`].
     next_new: u64,
+    /// The topic's event service (kept open for the listener).
+    events: Option<EventFactory>,
+    /// Awaited inputs: notified by every [`Output`] of the topic.
+    listener: Option<Listener<ipc::Service>>,
 }
 
 impl<T: Sample> Input<T> {
@@ -370,13 +493,34 @@ impl<T: Sample> Input<T> {
     pub fn trigger(mut self) -> Self {
         self.trigger = true;
         self.awaited = true;
+        self.ensure_listener();
         self
     }
 
     /// Mark as awaited: the cycle waits (bounded) for this input each tick.
     pub fn awaited(mut self) -> Self {
         self.awaited = true;
+        self.ensure_listener();
         self
+    }
+
+    /// Create the listener of an awaited input (setup). Without one (the event service is full)
+    /// the cycle polls this input instead of blocking: slower, never wrong.
+    fn ensure_listener(&mut self) {
+        if self.listener.is_some() {
+            return;
+        }
+        if let Some(ev) = &self.events {
+            match ev.listener_builder().create() {
+                Ok(l) => self.listener = Some(l),
+                Err(e) => tracing::warn!(topic = self.topic, error = ?e, "no event listener: this input is polled"),
+            }
+        }
+    }
+
+    /// Whether waits on this input block on its producer's notifications.
+    pub fn has_listener(&self) -> bool {
+        self.listener.is_some()
     }
 
     /// [`Input::trigger`] if `cond` (e.g. only in lockstep).
@@ -469,6 +613,17 @@ impl<T: Sample> Awaitable for Input<T> {
     }
     fn topic(&self) -> &'static str {
         self.topic
+    }
+    #[inline]
+    fn has_events(&self) -> bool {
+        self.awaited && self.listener.is_some()
+    }
+    #[inline]
+    fn wait_event(&mut self, timeout_ns: u64) -> Result<bool, IpcError> {
+        match &self.listener {
+            Some(l) => Ok(wait_listener(l, timeout_ns)),
+            None => Ok(false),
+        }
     }
 }
 
@@ -594,11 +749,13 @@ impl<T: Sample> Tap<T> {
     }
 }
 
-/// A typed publisher that stamps headers.
+/// A typed publisher that stamps headers (and notifies the topic's listeners after each send).
 pub struct Output<T: Sample> {
     topic: &'static str,
     publisher: Publisher<ipc::Service, T, ()>,
     stamper: Stamper,
+    notifier: Option<Notifier<ipc::Service>>,
+    _events: Option<EventFactory>,
 }
 
 impl<T: Sample> Output<T> {
@@ -619,7 +776,12 @@ impl<T: Sample> Output<T> {
     /// Send `sample` exactly as given (header untouched): test helpers and re-publishers.
     #[inline]
     pub fn send_raw(&self, sample: &T) -> Result<(), IpcError> {
-        self.publisher.send_copy(*sample).map(|_| ()).map_err(|_| IpcError::Send { topic: self.topic })
+        self.publisher.send_copy(*sample).map_err(|_| IpcError::Send { topic: self.topic })?;
+        if let Some(n) = &self.notifier {
+            // a listener that is gone or has a full queue only misses a wake-up it does not need
+            let _ = n.notify();
+        }
+        Ok(())
     }
 
     /// Deliver history to subscribers that connected since the last send.

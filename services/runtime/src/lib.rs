@@ -71,6 +71,71 @@ pub enum RuntimeError {
     Signals(std::io::Error),
 }
 
+/// Exit status of a service that cannot start because of its configuration (sysexits
+/// `EX_CONFIG`): a bad deployment file or section, an unknown option, a backend that is not
+/// built in. Restarting would not help, so the launcher does not restart it and the systemd
+/// units say `RestartPreventExitStatus=78`.
+pub const EXIT_CONFIG: u8 = 78;
+
+/// Whether `e` or any error in its `source()` chain is a configuration error ([`ConfigError`],
+/// [`RuntimeError::Config`] / [`RuntimeError::Usage`]).
+pub fn is_config_error(e: &(dyn std::error::Error + 'static)) -> bool {
+    is_config_error_with(e, |_| false)
+}
+
+fn is_config_error_with(e: &(dyn std::error::Error + 'static), extra: impl Fn(&(dyn std::error::Error + 'static)) -> bool) -> bool {
+    let mut cur = Some(e);
+    while let Some(err) = cur {
+        if err.is::<ConfigError>()
+            || matches!(err.downcast_ref::<RuntimeError>(), Some(RuntimeError::Config(_) | RuntimeError::Usage(_)))
+            || extra(err)
+        {
+            return true;
+        }
+        cur = err.source();
+    }
+    false
+}
+
+/// The exit of a service `main`: `Ok` → 0; otherwise the error and its causes on stderr and
+/// [`EXIT_CONFIG`] for a configuration error ([`is_config_error`]), 1 for anything else.
+///
+/// ```no_run
+/// fn run() -> Result<(), Box<dyn std::error::Error + Send + Sync>> { Ok(()) } // or anyhow::Result<()>
+/// fn main() -> std::process::ExitCode { henre_runtime::exit_status(run()) }
+/// ```
+pub fn exit_status<E: Into<Box<dyn std::error::Error + Send + Sync + 'static>>>(
+    result: Result<(), E>,
+) -> std::process::ExitCode {
+    exit_status_with(result, |_| false)
+}
+
+/// [`exit_status`] with a service's own configuration errors (`extra` says which errors of the
+/// chain are, e.g. valve-io's "backend not available").
+pub fn exit_status_with<E: Into<Box<dyn std::error::Error + Send + Sync + 'static>>>(
+    result: Result<(), E>,
+    extra: impl Fn(&(dyn std::error::Error + 'static)) -> bool,
+) -> std::process::ExitCode {
+    let Err(e) = result else { return std::process::ExitCode::SUCCESS };
+    let e: Box<dyn std::error::Error + Send + Sync + 'static> = e.into();
+    let e: &(dyn std::error::Error + 'static) = e.as_ref();
+    let config = is_config_error_with(e, extra);
+    let mut text = format!("Error: {e}");
+    let mut cur = e.source();
+    if cur.is_some() {
+        text.push_str("\n\nCaused by:");
+    }
+    while let Some(c) = cur {
+        text.push_str(&format!("\n    {c}"));
+        cur = c.source();
+    }
+    if config {
+        text.push_str(&format!("\n(configuration error: exit {EXIT_CONFIG}, not restarted)"));
+    }
+    eprintln!("{text}");
+    std::process::ExitCode::from(if config { EXIT_CONFIG } else { 1 })
+}
+
 /// The common command line of every service:
 /// `--deployment FILE` (or env `HENRE_DEPLOYMENT`), `--prefix P` and `--clock realtime|lockstep`
 /// overrides; anything else is left in [`ServiceArgs::rest`] for the service.
@@ -279,6 +344,30 @@ impl Drop for Runtime {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn config_errors_are_found_through_the_chain() {
+        let cfg = ConfigError::invalid("valve-io.stale_cycles", 0, "[1, 100]");
+        assert!(is_config_error(&cfg));
+        let rt = RuntimeError::Config(ConfigError::invalid("x", 1, "[2, 3]"));
+        assert!(is_config_error(&rt));
+        assert!(is_config_error(&RuntimeError::Usage("usage".into())));
+        let ipc = RuntimeError::Ipc(IpcError::Send { topic: "t" });
+        assert!(!is_config_error(&ipc));
+        // wrapped: found through source()
+        #[derive(Debug, thiserror::Error)]
+        #[error("starting")]
+        struct Wrap(#[source] ConfigError);
+        assert!(is_config_error(&Wrap(ConfigError::invalid("a", 1, "b"))));
+        assert_eq!(exit_status::<RuntimeError>(Ok(())), std::process::ExitCode::SUCCESS);
+        assert_eq!(exit_status(Err(Wrap(ConfigError::invalid("a", 1, "b")))), std::process::ExitCode::from(EXIT_CONFIG));
+        assert_eq!(exit_status(Err(ipc)), std::process::ExitCode::from(1));
+        let other = std::io::Error::other("backend missing");
+        assert_eq!(
+            exit_status_with(Err(other), |e| e.to_string().contains("backend")),
+            std::process::ExitCode::from(EXIT_CONFIG)
+        );
+    }
 
     #[test]
     fn service_args_split_common_and_rest() {
