@@ -135,7 +135,12 @@ fn soil_config(rt: &Runtime, scenario: &str) -> anyhow::Result<SoilConfig> {
     SoilConfig::from_toml_str(&text).with_context(|| format!("[sim-plant] scenario: soil config {}", p.display()))
 }
 
-fn main() -> anyhow::Result<()> {
+fn main() -> std::process::ExitCode {
+    // a configuration error exits 78 (EX_CONFIG): the launcher and systemd do not restart it
+    henre_runtime::exit_status(run())
+}
+
+fn run() -> anyhow::Result<()> {
     let rt = Runtime::start(ServiceId::SimPlant)?;
     let summary_out = parse_args(&rt.args)?;
     let section: SimPlantSection = rt.section()?;

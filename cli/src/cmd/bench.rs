@@ -36,6 +36,10 @@ pub enum BenchCommand {
         /// stand-in (IPC cost only).
         #[arg(long, value_parser = ["planner", "pass-through"], default_value = "planner")]
         planner: String,
+        /// SCHED_FIFO priority (1–99) of the services and the baseline threads, as the cab's
+        /// systemd units set it; 0 (default): the bench deployment's normal scheduling.
+        #[arg(long, default_value_t = 0, value_parser = clap::value_parser!(u32).range(0..=99))]
+        priority: u32,
         /// Print exactly one JSON object on stdout.
         #[arg(long)]
         json: bool,
@@ -44,14 +48,15 @@ pub enum BenchCommand {
 
 pub fn run(args: BenchArgs) -> anyhow::Result<()> {
     match args.command {
-        BenchCommand::Pipeline { seconds, baseline_seconds, plant_exe, plant, run_dir, planner, json } => {
+        BenchCommand::Pipeline { seconds, baseline_seconds, plant_exe, plant, run_dir, planner, priority, json } => {
             if !(seconds.is_finite() && seconds > 0.0 && baseline_seconds.is_finite() && baseline_seconds > 0.0) {
                 anyhow::bail!("--seconds and --baseline-seconds must be positive");
             }
             let stop = StopFlag::new();
             stop.install_signal_handlers().context("installing the Ctrl-C handler")?;
             let planner_stage = if planner == "pass-through" { PlannerStage::PassThrough } else { PlannerStage::Planner };
-            let opts = PipelineOptions { seconds, baseline_seconds, plant_exe, fidelity: plant, run_dir, planner_stage };
+            let opts =
+                PipelineOptions { seconds, baseline_seconds, plant_exe, fidelity: plant, run_dir, planner_stage, priority };
             let r = run_pipeline(&opts, &stop, |m| eprintln!("henre bench pipeline: {m}"))?;
             let p = &r.pipeline;
             if json {
@@ -74,6 +79,13 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
                         "ratio_p99_to_udp_chain": p.p99_us / r.udp_chain.p99_us.max(1e-9),
                         "ratio_p99_to_iceoryx2_hop": p.p99_us / r.iceoryx2_hop.p99_us.max(1e-9),
                         "plant": r.plant, "planner_stage": r.planner_stage,
+                        "baseline_iceoryx2_hop_spin_p50_us": r.iceoryx2_hop_spin.p50_us,
+                        "baseline_iceoryx2_hop_spin_p99_us": r.iceoryx2_hop_spin.p99_us,
+                        "baseline_iceoryx2_hop_spin_p999_us": r.iceoryx2_hop_spin.p999_us,
+                        "baseline_iceoryx2_hop_spin_max_us": r.iceoryx2_hop_spin.max_us,
+                        "ratio_p50_to_iceoryx2_hop": p.p50_us / r.iceoryx2_hop.p50_us.max(1e-9),
+                        "priority": r.priority,
+                        "load_average_start": r.load_average_start, "load_average_end": r.load_average_end,
                     })
                 );
             } else {
@@ -85,7 +97,10 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
                 println!("baseline iceoryx2 hop:  p50 {:>6.1}  p99 {:>6.1}  p99.9 {:>6.1}  max {:>8.1} µs ({} samples)", h.p50_us, h.p99_us, h.p999_us, h.max_us, h.count);
                 let u = &r.udp_chain;
                 println!("baseline UDP chain:     p50 {:>6.1}  p99 {:>6.1}  p99.9 {:>6.1}  max {:>8.1} µs ({} samples)", u.p50_us, u.p99_us, u.p999_us, u.max_us, u.count);
+                let hs = &r.iceoryx2_hop_spin;
+                println!("baseline iceoryx2 hop, sleep + spin: p50 {:>6.1}  p99 {:>6.1}  p99.9 {:>6.1}  max {:>8.1} µs", hs.p50_us, hs.p99_us, hs.p999_us, hs.max_us);
                 println!("pipeline p99 / UDP chain p99 = {:.2}", p.p99_us / u.p99_us.max(1e-9));
+                println!("priority {} (0: normal scheduling); load average {:?} → {:?}", r.priority, r.load_average_start, r.load_average_end);
                 println!("plant: {}; planner: {}", r.plant, r.planner_stage);
             }
         }

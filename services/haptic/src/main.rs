@@ -33,7 +33,12 @@ fn config_exit(e: &dyn std::fmt::Display) -> ! {
     std::process::exit(EXIT_CONFIG);
 }
 
-fn main() -> anyhow::Result<()> {
+fn main() -> std::process::ExitCode {
+    // a configuration error exits 78 (EX_CONFIG): the launcher and systemd do not restart it
+    henre_runtime::exit_status(run())
+}
+
+fn run() -> anyhow::Result<()> {
     let rt = Runtime::start(ServiceId::Haptic)?;
     let mut args = rt.args.clone();
     let exit_when_done = if let Some(i) = args.iter().position(|a| a == "--exit-when-done") {

@@ -4,8 +4,11 @@
 //! the same run:
 //!
 //! - **iceoryx2 hop**: one publisher thread and one subscriber thread on this machine, woken
-//!   the way the services are (absolute sleep to the 1 ms boundary, then the subscriber spins
-//!   with `sched_yield` until the sample is there): the cost of one shared-memory hop.
+//!   the way the services are: the publisher sleeps to the 1 ms boundary and publishes (the
+//!   output notifies the topic's event service), the subscriber blocks on its listener until the
+//!   sample is there — the cost of one shared-memory hop including the wake-up. The former
+//!   variant (the subscriber sleeps to the boundary and spins with `sched_yield`) is measured
+//!   too (`iceoryx2_hop_spin`), for comparison with the figures before the event-driven waits.
 //! - **UDP chain**: the same three hops (valve-io → planner → supervisor → valve-io) over UDP
 //!   loopback, each stage a thread in a blocking `recv` (the thesis's transport), 232-byte
 //!   datagrams like the sample sizes.
@@ -18,6 +21,12 @@
 //! documented pass-through stage (`henre-planner --stage pass-through`, holds the measured
 //! pose; no haptic process) to isolate the IPC cost. Missed cycles are the deadline misses the
 //! chain's processes report in their heartbeats during the measurement.
+//!
+//! `PipelineOptions::priority` > 0 runs every service of the run and the baseline threads with
+//! `SCHED_FIFO` at that priority (as the cab's systemd units do; needs CAP_SYS_NICE), 0 leaves
+//! the deployment's scheduling (the bench deployment: normal scheduling). The load average of the
+//! machine at the start and the end of the run is part of the report (other work on the machine
+//! is the main source of the tail).
 
 use std::net::UdpSocket;
 use std::path::PathBuf;
@@ -25,7 +34,7 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
-use henre_runtime::clock::{monotonic_ns, set_min_timer_slack, sleep_until_ns};
+use henre_runtime::clock::{apply_scheduling, monotonic_ns, set_min_timer_slack, sleep_until_ns};
 use henre_runtime::stats::Histogram;
 use henre_runtime::toml::Value;
 use henre_runtime::{ClockMode, Ipc, ScopedPrefix, StopFlag};
@@ -51,6 +60,8 @@ pub struct PipelineOptions {
     pub fidelity: String,
     pub run_dir: PathBuf,
     pub planner_stage: PlannerStage,
+    /// SCHED_FIFO priority of the services and the baseline threads (1–99); 0: as deployed.
+    pub priority: u32,
 }
 
 /// What runs as the planner hop.
@@ -74,8 +85,25 @@ impl Default for PipelineOptions {
             fidelity: "hifi".into(),
             run_dir: PathBuf::from("out/bench-pipeline"),
             planner_stage: PlannerStage::Planner,
+            priority: 0,
         }
     }
+}
+
+/// The services of a pipeline run that get `PipelineOptions::priority`.
+const PRIORITY_SERVICES: [ServiceId; 6] =
+    [ServiceId::Watchdog, ServiceId::SimPlant, ServiceId::ValveIo, ServiceId::Supervisor, ServiceId::Planner, ServiceId::Haptic];
+
+/// `/proc/loadavg`: the 1, 5 and 15 minute load averages (zeros if unreadable).
+pub fn load_average() -> [f64; 3] {
+    let text = std::fs::read_to_string("/proc/loadavg").unwrap_or_default();
+    let mut it = text.split_whitespace().map(|v| v.parse::<f64>().unwrap_or(0.0));
+    [it.next().unwrap_or(0.0), it.next().unwrap_or(0.0), it.next().unwrap_or(0.0)]
+}
+
+/// Apply the benchmark's priority to the calling (baseline) thread.
+fn baseline_priority(priority: u32) -> Result<(), LaunchError> {
+    apply_scheduling(priority, None).map_err(|e| LaunchError::Io(std::io::Error::other(e.to_string())))
 }
 
 /// Percentiles of one histogram (µs).
@@ -113,14 +141,31 @@ pub struct PipelineReport {
     /// Deadline misses per chain process during the measurement.
     pub missed_by_service: Vec<(String, u64)>,
     pub iceoryx2_hop: Percentiles,
+    /// The hop with the former wait (sleep to the boundary, spin with `sched_yield`).
+    pub iceoryx2_hop_spin: Percentiles,
     pub udp_chain: Percentiles,
     pub seconds: f64,
     pub plant: String,
     pub planner_stage: String,
+    /// SCHED_FIFO priority used (0: normal scheduling).
+    pub priority: u32,
+    /// Load average (1, 5, 15 min) before the baselines and after the pipeline.
+    pub load_average_start: [f64; 3],
+    pub load_average_end: [f64; 3],
 }
 
-/// One raw iceoryx2 hop at 1 kHz between two threads, for `seconds`.
-pub fn iceoryx2_hop(seconds: f64) -> Result<Histogram, LaunchError> {
+/// How the subscriber of [`iceoryx2_hop`] waits.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum HopWait {
+    /// Block on the topic's event listener (the services' wait).
+    Events,
+    /// Sleep to the boundary, then poll with `sched_yield` (the services' former wait).
+    Spin,
+}
+
+/// One raw iceoryx2 hop at 1 kHz between two threads, for `seconds`, the threads at SCHED_FIFO
+/// `priority` (0: normal scheduling).
+pub fn iceoryx2_hop(seconds: f64, wait: HopWait, priority: u32) -> Result<Histogram, LaunchError> {
     let prefix = ScopedPrefix::new("bench_hop");
     let p = prefix.as_str().to_string();
     let cycles = (seconds * 1000.0) as u64;
@@ -129,14 +174,20 @@ pub fn iceoryx2_hop(seconds: f64) -> Result<Histogram, LaunchError> {
     let p2 = p.clone();
     let sub = std::thread::spawn(move || -> Result<Histogram, IpcErrorText> {
         set_min_timer_slack();
+        apply_scheduling(priority, None).map_err(text)?;
         let ipc = Ipc::new(&p2, "hop-sub", None).map_err(text)?;
         let mut input = ipc.input::<SensorFrame>(topic::SENSOR_FRAME, 0).map_err(text)?;
+        if wait == HopWait::Events {
+            input = input.awaited();
+        }
         r2.store(true, Ordering::SeqCst);
         let mut h = Histogram::new();
         let mut seen = 0u64;
         let start = monotonic_ns() / PERIOD_NS + 20;
         for k in start..start + cycles + 10 {
-            sleep_until_ns(k * PERIOD_NS);
+            if wait == HopWait::Spin {
+                sleep_until_ns(k * PERIOD_NS);
+            }
             let deadline = k * PERIOD_NS + 500_000;
             loop {
                 input.poll().map_err(text)?;
@@ -147,10 +198,16 @@ pub fn iceoryx2_hop(seconds: f64) -> Result<Histogram, LaunchError> {
                     h.record(monotonic_ns().saturating_sub(s.header.stamp_ns));
                     break;
                 }
-                if monotonic_ns() > deadline {
+                let now = monotonic_ns();
+                if now > deadline {
                     break;
                 }
-                std::thread::yield_now();
+                match wait {
+                    HopWait::Events => {
+                        henre_runtime::Awaitable::wait_event(&mut input, deadline - now).map_err(text)?;
+                    }
+                    HopWait::Spin => std::thread::yield_now(),
+                }
             }
             if h.count() >= cycles {
                 break;
@@ -158,21 +215,31 @@ pub fn iceoryx2_hop(seconds: f64) -> Result<Histogram, LaunchError> {
         }
         Ok(h)
     });
-    set_min_timer_slack();
-    let ipc = Ipc::new(&p, "hop-pub", None)?;
-    let mut out = ipc.output::<SensorFrame>(topic::SENSOR_FRAME, ServiceId::ValveIo)?;
-    while !ready.load(Ordering::SeqCst) {
-        std::thread::sleep(Duration::from_millis(1));
-    }
-    let start = monotonic_ns() / PERIOD_NS + 20;
-    for k in start..start + cycles + 10 {
-        sleep_until_ns(k * PERIOD_NS);
-        let mut f = SensorFrame::default();
-        out.publish(&mut f, &henre_runtime::Tick::realtime(k, PERIOD_NS, monotonic_ns()), 0)?;
-    }
+    // the publisher in its own thread too, so the main thread's scheduling (inherited by the
+    // service processes it starts later) is never changed
+    let publisher = std::thread::spawn(move || -> Result<(), IpcErrorText> {
+        set_min_timer_slack();
+        apply_scheduling(priority, None).map_err(text)?;
+        let ipc = Ipc::new(&p, "hop-pub", None).map_err(text)?;
+        let mut out = ipc.output::<SensorFrame>(topic::SENSOR_FRAME, ServiceId::ValveIo).map_err(text)?;
+        let t0 = Instant::now();
+        while !ready.load(Ordering::SeqCst) {
+            if t0.elapsed() > Duration::from_secs(10) {
+                return Err(IpcErrorText("hop subscriber did not start".into()));
+            }
+            std::thread::sleep(Duration::from_millis(1));
+        }
+        let start = monotonic_ns() / PERIOD_NS + 20;
+        for k in start..start + cycles + 10 {
+            sleep_until_ns(k * PERIOD_NS);
+            let mut f = SensorFrame::default();
+            out.publish(&mut f, &henre_runtime::Tick::realtime(k, PERIOD_NS, monotonic_ns()), 0).map_err(text)?;
+        }
+        Ok(())
+    });
+    let published = publisher.join().map_err(|_| LaunchError::Io(std::io::Error::other("hop publisher panicked")))?;
     let h = sub.join().map_err(|_| LaunchError::Io(std::io::Error::other("hop subscriber panicked")))?;
-    drop(out);
-    drop(ipc);
+    published.map_err(|e| LaunchError::Io(std::io::Error::other(e.0)))?;
     h.map_err(|e| LaunchError::Io(std::io::Error::other(e.0)))
 }
 
@@ -181,8 +248,9 @@ fn text(e: impl std::fmt::Display) -> IpcErrorText {
     IpcErrorText(e.to_string())
 }
 
-/// The three-hop chain over UDP loopback at 1 kHz, for `seconds`.
-pub fn udp_chain(seconds: f64) -> Result<Histogram, LaunchError> {
+/// The three-hop chain over UDP loopback at 1 kHz, for `seconds`, the threads at SCHED_FIFO
+/// `priority` (0: normal scheduling).
+pub fn udp_chain(seconds: f64, priority: u32) -> Result<Histogram, LaunchError> {
     const SIZE: usize = 232;
     let cycles = (seconds * 1000.0) as u64;
     let bind = || UdpSocket::bind("127.0.0.1:0");
@@ -194,6 +262,7 @@ pub fn udp_chain(seconds: f64) -> Result<Histogram, LaunchError> {
     let stop = Arc::new(AtomicBool::new(false));
     let stage = |rx: UdpSocket, to: std::net::SocketAddr, stop: Arc<AtomicBool>| {
         std::thread::spawn(move || {
+            let _ = apply_scheduling(priority, None);
             let mut buf = [0u8; SIZE];
             while !stop.load(Ordering::Relaxed) {
                 if let Ok(n) = rx.recv(&mut buf) {
@@ -206,6 +275,7 @@ pub fn udp_chain(seconds: f64) -> Result<Histogram, LaunchError> {
     let t2 = stage(s2, a3, stop.clone());
     let stop3 = stop.clone();
     let t3 = std::thread::spawn(move || {
+        let _ = apply_scheduling(priority, None);
         let mut h = Histogram::new();
         let mut buf = [0u8; SIZE];
         while !stop3.load(Ordering::Relaxed) && h.count() < cycles {
@@ -219,19 +289,25 @@ pub fn udp_chain(seconds: f64) -> Result<Histogram, LaunchError> {
         }
         h
     });
-    set_min_timer_slack();
-    let start = monotonic_ns() / PERIOD_NS + 20;
-    let mut buf = [0u8; SIZE];
-    for k in start..start + cycles + 10 {
-        sleep_until_ns(k * PERIOD_NS);
-        buf[..8].copy_from_slice(&monotonic_ns().to_le_bytes());
-        src.send_to(&buf, a1)?;
-    }
+    let source = std::thread::spawn(move || -> std::io::Result<()> {
+        set_min_timer_slack();
+        let _ = apply_scheduling(priority, None);
+        let start = monotonic_ns() / PERIOD_NS + 20;
+        let mut buf = [0u8; SIZE];
+        for k in start..start + cycles + 10 {
+            sleep_until_ns(k * PERIOD_NS);
+            buf[..8].copy_from_slice(&monotonic_ns().to_le_bytes());
+            src.send_to(&buf, a1)?;
+        }
+        Ok(())
+    });
+    let sent = source.join().map_err(|_| LaunchError::Io(std::io::Error::other("udp source panicked")))?;
     std::thread::sleep(Duration::from_millis(50));
     stop.store(true, Ordering::Relaxed);
     let h = t3.join().map_err(|_| LaunchError::Io(std::io::Error::other("udp sink panicked")))?;
     let _ = t1.join();
     let _ = t2.join();
+    sent?;
     Ok(h)
 }
 
@@ -239,10 +315,20 @@ const CHAIN: [ServiceId; 4] = [ServiceId::SimPlant, ServiceId::ValveIo, ServiceI
 
 /// The full pipeline benchmark (baselines first, then the processes).
 pub fn run_pipeline(opts: &PipelineOptions, stop: &StopFlag, mut progress: impl FnMut(&str)) -> Result<PipelineReport, LaunchError> {
-    progress(&format!("baseline: iceoryx2 hop, {:.0} s", opts.baseline_seconds));
-    let hop = iceoryx2_hop(opts.baseline_seconds)?;
+    let load_average_start = load_average();
+    let prio = opts.priority;
+    if prio > 0 {
+        // fail early and clearly if SCHED_FIFO is not permitted
+        std::thread::spawn(move || baseline_priority(prio))
+            .join()
+            .map_err(|_| LaunchError::Io(std::io::Error::other("priority check panicked")))??;
+    }
+    progress(&format!("baseline: iceoryx2 hop (event-driven), {:.0} s", opts.baseline_seconds));
+    let hop = iceoryx2_hop(opts.baseline_seconds, HopWait::Events, prio)?;
+    progress(&format!("baseline: iceoryx2 hop (sleep + spin, the former wait), {:.0} s", opts.baseline_seconds));
+    let hop_spin = iceoryx2_hop(opts.baseline_seconds, HopWait::Spin, prio)?;
     progress(&format!("baseline: UDP chain, {:.0} s", opts.baseline_seconds));
-    let udp = udp_chain(opts.baseline_seconds)?;
+    let udp = udp_chain(opts.baseline_seconds, prio)?;
 
     let prefix = ScopedPrefix::new("bench_pipeline");
     let mut file = bench_deployment().map_err(|e| LaunchError::Io(std::io::Error::other(e.to_string())))?;
@@ -260,6 +346,11 @@ pub fn run_pipeline(opts: &PipelineOptions, stop: &StopFlag, mut progress: impl 
         "initial_wrist_pose",
         Value::Array(DIG_START_WRIST_POSE.iter().map(|x| Value::Float(*x)).collect()),
     );
+    if prio > 0 {
+        for s in PRIORITY_SERVICES {
+            file.timing.entry(s.name().to_string()).or_default().priority = prio;
+        }
+    }
     file.set_field(
         ServiceId::Watchdog,
         "required",
@@ -334,7 +425,11 @@ pub fn run_pipeline(opts: &PipelineOptions, stop: &StopFlag, mut progress: impl 
         missed_cycles: missed_by_service.iter().map(|(_, n)| n).sum(),
         missed_by_service,
         iceoryx2_hop: Percentiles::of(&hop),
+        iceoryx2_hop_spin: Percentiles::of(&hop_spin),
         udp_chain: Percentiles::of(&udp),
+        priority: prio,
+        load_average_start,
+        load_average_end: load_average(),
         seconds: measured,
         plant: format!("{} ({})", plant.display(), opts.fidelity),
         planner_stage: if real {
@@ -351,11 +446,13 @@ mod tests {
 
     #[test]
     fn baselines_measure_something_plausible() {
-        let hop = iceoryx2_hop(0.3).expect("hop");
-        assert!(hop.count() >= 250, "{} samples", hop.count());
-        let p = Percentiles::of(&hop);
-        assert!(p.p50_us > 0.0 && p.p50_us < 1000.0, "{p:?}");
-        let udp = udp_chain(0.3).expect("udp");
+        for wait in [HopWait::Events, HopWait::Spin] {
+            let hop = iceoryx2_hop(0.3, wait, 0).expect("hop");
+            assert!(hop.count() >= 250, "{wait:?}: {} samples", hop.count());
+            let p = Percentiles::of(&hop);
+            assert!(p.p50_us > 0.0 && p.p50_us < 1000.0, "{wait:?}: {p:?}");
+        }
+        let udp = udp_chain(0.3, 0).expect("udp");
         assert!(udp.count() >= 250);
         assert!(Percentiles::of(&udp).p50_us > 0.0);
     }

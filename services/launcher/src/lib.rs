@@ -22,7 +22,9 @@ use henre_shared_types::{Heartbeat, SafetyState, ServiceId, ServiceState, safety
 
 /// Exit code of a service that cannot start because of its configuration or a missing
 /// capability (sysexits `EX_CONFIG`): restarting it would not help, so it is not restarted.
-pub const EXIT_UNAVAILABLE: i32 = 78;
+/// The services exit with it through `henre_runtime::exit_status` (a bad deployment file or
+/// section, an unknown option, a backend that is not built in).
+pub const EXIT_UNAVAILABLE: i32 = henre_runtime::EXIT_CONFIG as i32;
 
 /// Launcher errors.
 #[derive(Debug, thiserror::Error)]
@@ -397,7 +399,7 @@ impl Launcher {
                     if code == Some(EXIT_UNAVAILABLE) {
                         ev.push(Event::Failed {
                             name: p.spec.name.clone(),
-                            reason: format!("{desc}: unavailable, not restarted (see its log)"),
+                            reason: format!("{desc}: configuration error or unavailable backend, not restarted (see its log)"),
                         });
                     }
                     if !crashed && p.spec.restart == Restart::EndsRun {

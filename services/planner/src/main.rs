@@ -62,7 +62,12 @@ fn hold_at(s: &SensorFrame) -> CylinderCommand {
     }
 }
 
-fn main() -> anyhow::Result<()> {
+fn main() -> std::process::ExitCode {
+    // a configuration error exits 78 (EX_CONFIG): the launcher and systemd do not restart it
+    henre_runtime::exit_status(run())
+}
+
+fn run() -> anyhow::Result<()> {
     let rt = Runtime::start(ServiceId::Planner)?;
     let mut stage = Stage::Planner;
     let mut it = rt.args.iter();

@@ -51,7 +51,12 @@ impl Taps {
     }
 }
 
-fn main() -> anyhow::Result<()> {
+fn main() -> std::process::ExitCode {
+    // a configuration error exits 78 (EX_CONFIG): the launcher and systemd do not restart it
+    henre_runtime::exit_status(run())
+}
+
+fn run() -> anyhow::Result<()> {
     let rt = Runtime::start(ServiceId::Recorder)?;
     let mut out: Option<PathBuf> = None;
     let mut it = rt.args.iter();

@@ -18,7 +18,12 @@ use henre_supervisor::{Supervisor, SupervisorConfig};
 /// neutral output, state `Syncing`.
 pub const COMMAND_STALE_TICKS: u64 = 3;
 
-fn main() -> anyhow::Result<()> {
+fn main() -> std::process::ExitCode {
+    // a configuration error exits 78 (EX_CONFIG): the launcher and systemd do not restart it
+    henre_runtime::exit_status(run())
+}
+
+fn run() -> anyhow::Result<()> {
     let rt = Runtime::start(ServiceId::Supervisor)?;
     if let Some(a) = rt.args.first() {
         anyhow::bail!("henre-supervisor: unknown option {a:?}");

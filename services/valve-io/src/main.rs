@@ -17,7 +17,14 @@ use henre_runtime::{Awaitable, Runtime};
 use henre_shared_types::{SafetyState, ServiceId, ValveCommand, topic};
 use henre_valve_io::{Neutral, ValveIo, ValveIoConfig, open_backend};
 
-fn main() -> anyhow::Result<()> {
+fn main() -> std::process::ExitCode {
+    // a configuration error exits 78 (EX_CONFIG): the launcher and systemd do not restart it
+    henre_runtime::exit_status_with(run(), |e| {
+        matches!(e.downcast_ref::<henre_valve_io::BackendError>(), Some(henre_valve_io::BackendError::Unavailable { .. }))
+    })
+}
+
+fn run() -> anyhow::Result<()> {
     let rt = Runtime::start(ServiceId::ValveIo)?;
     let mut latency_out = None;
     let mut skip_ms = 0u64;

@@ -14,7 +14,12 @@ use henre_shared_types::{
 };
 use henre_watchdog::{WATCHABLE, Watchdog, WatchdogConfig};
 
-fn main() -> anyhow::Result<()> {
+fn main() -> std::process::ExitCode {
+    // a configuration error exits 78 (EX_CONFIG): the launcher and systemd do not restart it
+    henre_runtime::exit_status(run())
+}
+
+fn run() -> anyhow::Result<()> {
     let rt = Runtime::start(ServiceId::Watchdog)?;
     let cfg: WatchdogConfig = rt.section()?;
     let required = cfg.required_mask(&rt.file);
