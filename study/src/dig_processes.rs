@@ -19,7 +19,9 @@
 //! - the operator's phase: its phase transitions (haptic summary, operator time + the first tick
 //!   the haptic process saw);
 //! - object episodes, first contact: the soil's own log (plant summary), episodes begun before
-//!   the operator's Done; removed volume: `PlantTruth` at the end tick.
+//!   the operator's Done; removed volume: `PlantTruth` at the last tick accumulated.
+//! - The recorder completes a tick only two ticks later, so the accumulation stops two ticks
+//!   before the trench's end (the operator's Done, or the last tick); the duration is the end.
 //!
 //! The trench ends at the operator's Done (the haptic process stops itself,
 //! `--exit-when-done`) or after `max_duration_s` (the plant's `ticks`). Every process is stopped
@@ -63,8 +65,8 @@ pub struct ProcessRun {
     /// The planner's rejected inputs (its heartbeat's `input_faults` at the end tick).
     pub planner_input_faults: u64,
     /// Ticks on which the recomputed display force was limited to the device's force limit,
-    /// and the haptic interface's own count of saturated cycles (its summary): equal when the
-    /// recomputation is the interface's (a check of the haptic-force figures).
+    /// and the haptic interface's own count of saturated cycles (its summary): a check of the
+    /// recomputed haptic force (measured: within 1 % on the full trenches, the interface higher).
     pub display_saturated_ticks: u64,
     pub haptic_saturated_cycles: u64,
     /// Wall time of the whole run (start to every process stopped), s.
@@ -299,6 +301,19 @@ pub fn run_trial_processes(
     Ok((metrics, series, run))
 }
 
+/// The metrics of a run kept in `out` (a finished [`run_trial_processes`] with the same `cfg`),
+/// recomputed from its recording and summaries; `done`: it ended at the operator's Done.
+pub fn evaluate_run(
+    machine: &Machine,
+    cfg: &TrialConfig,
+    out: &Path,
+    done: bool,
+) -> Result<(TrialMetrics, TrialSeries, ProcessRun), DigError> {
+    let (_, opts, hcfg) = prepare(machine, cfg, out, "henre_dig_evaluate_")?;
+    let recording = opts.record.clone().unwrap_or_default();
+    evaluate(machine, cfg, &hcfg, &opts.run_dir, &recording, done)
+}
+
 /// The metrics of a finished run from its recording and summaries.
 fn evaluate(
     machine: &Machine,
@@ -349,25 +364,31 @@ fn evaluate(
             return Err(cfg_err(format!("haptic summary: bad transition {t}")));
         };
         let p = phase_named(name).ok_or_else(|| cfg_err(format!("haptic summary: unknown phase {name:?}")))?;
-        transitions.push((first + (ts * 1000.0).round() as u64, p));
+        // the operator enters a phase during the read of the haptic tick whose time t_s is at
+        // or just after the transition (its sub-steps can be shorter than the period)
+        transitions.push((first + (ts * 1000.0 - 1e-6).ceil().max(0.0) as u64, p));
     }
     if transitions.len() >= henre_haptic::operator::MAX_TRANSITIONS {
         return Err(cfg_err("the operator made more phase transitions than its summary keeps (256): passes unknown"));
     }
-    // the end: the Done tick, else the plant's last
-    let end_tick = if done {
-        transitions
+    // the end: the Done tick, else the plant's last; the recorder completes a tick only when
+    // the plant is two ticks further (a bounded run records up to its last tick − 2), so the
+    // last two ticks of the trench (the operator already done, or the run's end) are not
+    // accumulated — the same two for every run of a seed
+    let (end_tick, duration_s) = if done {
+        let k = transitions
             .iter()
             .find(|(_, p)| *p == DigPhase::Done)
             .map(|(k, _)| *k)
-            .ok_or_else(|| cfg_err("the haptic process stopped but its operator is not done"))?
+            .ok_or_else(|| cfg_err("the haptic process stopped but its operator is not done"))?;
+        (k, k as f64 * 1e-3)
     } else {
-        last_truth
+        ((cfg.max_duration_s * 1000.0).round() as u64, cfg.max_duration_s)
     };
-    if end_tick > last_truth || end_tick > last_cmd {
+    let last_tick = end_tick.saturating_sub(2);
+    if last_tick > last_truth || last_tick > last_cmd || last_tick < first {
         return Err(cfg_err(format!(
-            "the recording ends at tick {} (truth) / {last_cmd} (haptic) before the trench's end tick {end_tick}",
-            last_truth
+            "the recording ends at tick {last_truth} (truth) / {last_cmd} (haptic) before the trench's tick {last_tick}"
         )));
     }
     let mapping = Mapping::new(&hcfg.mapping);
@@ -375,7 +396,7 @@ fn evaluate(
     let mut acc = TrenchMetrics::new(cfg.keep_series);
     let (mut ti, mut phase) = (0usize, DigPhase::Idle);
     let (mut missing, mut saturated) = (0u64, 0u64);
-    for k in first..=end_tick {
+    for k in first..=last_tick {
         while ti < transitions.len() && transitions[ti].0 <= k {
             phase = transitions[ti].1;
             ti += 1;
@@ -421,7 +442,6 @@ fn evaluate(
     if missing > 0 {
         return Err(cfg_err(format!("{missing} ticks of the trench are missing from the recording")));
     }
-    let duration_s = end_tick as f64 * 1e-3;
     let ppath = run_dir.join("plant-summary.toml");
     let ptext = std::fs::read_to_string(&ppath).map_err(|e| cfg_err(format!("{}: {e}", ppath.display())))?;
     let ps: PlantSummary = toml::from_str(&ptext).map_err(|e| cfg_err(format!("{}: {e}", ppath.display())))?;
@@ -432,9 +452,9 @@ fn evaluate(
         ps.objects.iter().filter_map(|o| o.first_contact_s).filter(|t| *t <= duration_s).fold(None, |a: Option<f64>, b| {
             Some(a.map_or(b, |a| a.min(b)))
         });
-    let removed = truth[end_tick as usize].map_or(0.0, |t| t.removed_volume_m3);
+    let removed = truth[last_tick as usize].map_or(0.0, |t| t.removed_volume_m3);
     let planner_input_faults =
-        planner_faults.iter().filter(|(k, _)| *k <= end_tick).map(|(_, f)| *f).max().unwrap_or(0);
+        planner_faults.iter().filter(|(k, _)| *k <= last_tick).map(|(_, f)| *f).max().unwrap_or(0);
     let m = acc.finish(&TrenchOutcome {
         controller: controller_name(cfg.controller).into(),
         seed: cfg.seed,

@@ -71,7 +71,11 @@ fn a_short_trench_through_the_processes_hits_the_object_and_repeats() -> anyhow:
     assert!(a.removed_m3 > 0.0 && a.productivity_m3_per_min > 0.0, "{a:?}");
     assert!(a.haptic_force_mean_n > 0.0 && a.haptic_force_mean_n <= 3.3 + 1e-9, "{a:?}");
     assert!(a.beta_rz_mean_in_soil < 1.0, "half shaping lowers β in soil: {a:?}");
-    assert_eq!(ra.display_saturated_ticks, ra.haptic_saturated_cycles, "the display force is the interface's: {ra:?}");
+    // the interface counts through the last tick, the recording two ticks less
+    assert!(
+        ra.display_saturated_ticks <= ra.haptic_saturated_cycles && ra.haptic_saturated_cycles <= ra.display_saturated_ticks + 2,
+        "the display force is the interface's: {ra:?}"
+    );
     let (b, rb, dir_b) = run("dig_b", &cfg)?;
     assert_eq!(rb.lockstep_stalls, 0);
     assert_eq!(ra.end_tick, rb.end_tick);
