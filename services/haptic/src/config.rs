@@ -9,7 +9,7 @@
 //! force_feedforward = false  # ask the planner for the direct force term (Eq. 7.5)
 //! [mapping]                  # velocity_scale = 25, force_scale = 10000, axes, origins, rate gains
 //! [display]                  # force_limit_n = 3.3 (PHANToM Omni peak)
-//! [passivity]                # enabled = false, human_share = 1, beta1_max, …
+//! [passivity]                # enabled = false, human_share = 0.5, beta1_max, …
 //! [device]                   # backend = "none" | "operator" | "udp" (+ its settings)
 //! ```
 

@@ -342,7 +342,7 @@ impl HapticInterface {
             // less: correct V_s by the difference of the human-port energy actually exchanged
             let p_actual = HumanPort::scaled(&dev_v, &[-f[0], -f[1], -f[2]], s_v, s_f).power_w();
             let damping = pas.beta1 * s_v * s_v * (dev_v[0] * dev_v[0] + dev_v[1] * dev_v[1] + dev_v[2] * dev_v[2]);
-            self.observer.adjust((p_actual - human.power_w() - damping) * dt);
+            self.observer.adjust_human((p_actual - human.power_w() - damping) * dt);
         }
         self.last_display_force = f;
         let display = DeviceDisplay {

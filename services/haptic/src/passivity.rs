@@ -22,7 +22,10 @@
 //! applied as a velocity reduction −β2 f_e of the machine's command. Then
 //! V_s = W + β1 |v′_h|² Δt + β2 |f_e|² Δt ≥ 0 (unless β1, β2 hit their limits). During passive
 //! operation β1 = β2 = 0. A caller that could not apply all of the damping (saturation, a port it
-//! does not own) reports the difference with [`PassivityObserver::adjust`].
+//! does not own) reports the difference with [`PassivityObserver::adjust`]; with
+//! [`adjust_human`](PassivityObserver::adjust_human) / [`adjust_environment`](PassivityObserver::adjust_environment)
+//! that energy is routed to the other port in the next cycle, and a β1 at `beta1_max` hands its
+//! rest to β2 at once — so any split α ∈ [0, 1] can restore passivity while one port saturates.
 //!
 //! The observer is a pure component: the haptic interface runs it on the human port (it can
 //! only apply β1), the planner can run it with the cylinder or end-effector power and apply β2.
@@ -47,6 +50,10 @@ pub struct PassivityConfig {
     pub min_velocity_m_s: f64,
     /// Below this |f_e| (N) the environment port cannot dissipate.
     pub min_force_n: f64,
+    /// β1 is applied by the caller (the haptic interface). `false` when the observer only books
+    /// the human port's share as done by another component (the planner's observer, whose α part
+    /// the haptic side's β1 dissipates): then no rest of β2 is handed to the human port.
+    pub human_port_applied: bool,
 }
 
 impl Default for PassivityConfig {
@@ -54,11 +61,12 @@ impl Default for PassivityConfig {
         Self {
             enabled: false,
             initial_energy_j: 0.0,
-            human_share: 1.0,
+            human_share: 0.5,
             beta1_max: 2.0e6,
             beta2_max: 1.0e-3,
             min_velocity_m_s: 1e-4,
             min_force_n: 1.0,
+            human_port_applied: true,
         }
     }
 }
@@ -179,6 +187,9 @@ pub struct PassivityObserver {
     min_v_s: f64,
     dissipated_j: f64,
     last: PassivityOutput,
+    /// Damping a port could not apply last cycle (J), re-routed in the next one.
+    human_cut_j: f64,
+    env_cut_j: f64,
 }
 
 impl PassivityObserver {
@@ -189,6 +200,8 @@ impl PassivityObserver {
             min_v_s: cfg.initial_energy_j,
             dissipated_j: 0.0,
             last: PassivityOutput::default(),
+            human_cut_j: 0.0,
+            env_cut_j: 0.0,
         }
     }
 
@@ -225,6 +238,8 @@ impl PassivityObserver {
         self.min_v_s = self.v_s;
         self.dissipated_j = 0.0;
         self.last = PassivityOutput::default();
+        self.human_cut_j = 0.0;
+        self.env_cut_j = 0.0;
     }
 
     /// One cycle of length `dt_s` with this cycle's un-damped port values. Non-finite input or
@@ -252,11 +267,37 @@ impl PassivityObserver {
                 (false, true) => 0.0,
                 (false, false) => 0.0,
             };
+            let mut to_h = share * deficit;
+            let mut to_e = deficit - to_h;
+            // what a port could not dissipate last cycle (its caller's `adjust_*`) is the other
+            // port's now, if that one can act: with one port saturated (the display's force limit,
+            // a rod-speed limit) the split alone would leave V_s negative cycle after cycle
+            if e_ok {
+                let moved = self.human_cut_j.min(to_h);
+                to_h -= moved;
+                to_e += moved;
+            }
+            if h_ok && self.cfg.human_port_applied {
+                let moved = self.env_cut_j.min(to_e);
+                to_e -= moved;
+                to_h += moved;
+            }
+            self.human_cut_j = 0.0;
+            self.env_cut_j = 0.0;
+            // a β at its limit hands the rest of its share to the other port at once
+            let cap1 = if h_ok { self.cfg.beta1_max * vh2 * dt_s } else { 0.0 };
+            let cap2 = if e_ok { self.cfg.beta2_max * fe2 * dt_s } else { 0.0 };
+            let (mut d1, mut d2) = (to_h.min(cap1), to_e.min(cap2));
+            let (rest1, rest2) = (to_h - d1, to_e - d2);
+            d2 = (d2 + rest1).min(cap2);
+            if self.cfg.human_port_applied {
+                d1 = (d1 + rest2).min(cap1);
+            }
             if h_ok {
-                out.beta1 = (share * deficit / (vh2 * dt_s)).min(self.cfg.beta1_max);
+                out.beta1 = d1 / (vh2 * dt_s);
             }
             if e_ok {
-                out.beta2 = ((1.0 - share) * deficit / (fe2 * dt_s)).min(self.cfg.beta2_max);
+                out.beta2 = d2 / (fe2 * dt_s);
             }
             let diss = (out.beta1 * vh2 + out.beta2 * fe2) * dt_s;
             self.dissipated_j += diss;
@@ -267,6 +308,24 @@ impl PassivityObserver {
         out.energy_j = v;
         self.last = out;
         out
+    }
+
+    /// [`adjust`](Self::adjust) for damping the human port could not apply (β1 cut off by the
+    /// display's force limit): the next deficit goes that much to the environment port first.
+    pub fn adjust_human(&mut self, delta_j: f64) {
+        self.adjust(delta_j);
+        if delta_j.is_finite() && delta_j < 0.0 {
+            self.human_cut_j += -delta_j;
+        }
+    }
+
+    /// [`adjust`](Self::adjust) for damping the environment port could not apply (β2 cut off by
+    /// a speed limit): the next deficit goes that much to the human port first.
+    pub fn adjust_environment(&mut self, delta_j: f64) {
+        self.adjust(delta_j);
+        if delta_j.is_finite() && delta_j < 0.0 {
+            self.env_cut_j += -delta_j;
+        }
     }
 
     /// Correct V_s by `delta_j` (J): the actual dissipation differed from what `step` assumed

@@ -142,16 +142,38 @@ fn without_the_direct_force_term_the_contact_is_stable_anyway() {
     assert!(c.late_pp_n < 500.0, "{}", c.late_pp_n);
 }
 
+/// Every split α of the deficit between the handle (β1) and the machine (β2): off, the observer
+/// goes negative and the contact bounces; on, V_s ≥ −ε and the contact settles and is held. With
+/// α = 1 the handle is nearly still against the saturated display during the impact, so β1 is
+/// cut off by the force limit; the observer hands that energy to β2 in the next cycle
+/// (`adjust_human`) — before that re-routing α = 1 reached V_s = −507 J here, now −9.3 J.
 #[test]
-fn the_human_port_alone_stabilises_the_contact_but_cannot_keep_v_s_non_negative() {
-    // α = 1: only β1 on the handle. While the handle is held still against the saturated force
-    // the deficit of the impact cannot be dissipated there (a known limit of one-port damping)
-    let c = simulate(true, 1.0, 1.0, 8.0);
-    let off = simulate(false, 1.0, 1.0, 8.0);
-    eprintln!(
-        "human port only: min V_s {:.1} J, late p-p {:.0} N, losses {}",
-        c.min_energy_j, c.late_pp_n, c.contact_losses
-    );
-    assert!(c.late_pp_n < 0.1 * off.late_pp_n, "{} vs {}", c.late_pp_n, off.late_pp_n);
-    assert!(c.min_energy_j < -1.0, "documented limit: {}", c.min_energy_j);
+fn every_split_restores_passivity_on_a_stiff_contact() {
+    for alpha in [0.0, 0.25, 0.5, 0.75, 1.0] {
+        let off = simulate(false, 1.0, alpha, 8.0);
+        let on = simulate(true, 1.0, alpha, 8.0);
+        eprintln!(
+            "α = {alpha}: off min V_s {:.1} J, late p-p {:.0} N, losses {}; on min V_s {:.3} J, late p-p {:.0} N, losses {}, mean {:.0} N",
+            off.min_energy_j, off.late_pp_n, off.contact_losses, on.min_energy_j, on.late_pp_n, on.contact_losses, on.mean_late_force_n
+        );
+        assert!(off.min_energy_j < -1.0 && off.late_pp_n > 2000.0, "α = {alpha}: {:?}", off.min_energy_j);
+        // ε = 10 J (off: −207 kJ): with α = 1 the cut-off β1 reaches β2 one cycle late, −9.3 J;
+        // every other split stays at −0.000 J
+        assert!(on.min_energy_j >= -10.0, "α = {alpha}: V_s = {}", on.min_energy_j);
+        if alpha < 1.0 {
+            assert!(on.min_energy_j >= -0.5, "α = {alpha}: V_s = {}", on.min_energy_j);
+        }
+        assert!(
+            on.late_pp_n < 0.2 * off.late_pp_n && on.contact_losses <= 1,
+            "α = {alpha}: stable? {} N p-p, {} losses",
+            on.late_pp_n,
+            on.contact_losses
+        );
+        // with a share at the handle the contact settles; β2 alone (α = 0) keeps a bounded
+        // oscillation (≈ 3.3 kN p-p at ≈ 9.7 kN, no contact loss; off: 22.8 kN p-p, 57 losses)
+        if alpha > 0.0 {
+            assert!(on.late_pp_n < 500.0, "α = {alpha}: settled? {} N p-p", on.late_pp_n);
+        }
+        assert!(on.mean_late_force_n > 1000.0, "α = {alpha}: held {}", on.mean_late_force_n);
+    }
 }

@@ -88,7 +88,8 @@ pub struct EnvPassivityConfig {
     pub friction_credit: f64,
     /// α: the share of a deficit the haptic side dissipates with β1 (its own
     /// `passivity.human_share`); the planner applies β2 for the rest, 1 − α, and books the α
-    /// part as dissipated by the handle. Range [0, 1]; default 0 (the planner takes it all).
+    /// part as dissipated by the handle. Range [0, 1]; default 0.5, the haptic side's default:
+    /// one α for both sides (a test checks the two defaults agree).
     pub human_share: f64,
 }
 
@@ -100,7 +101,7 @@ impl Default for EnvPassivityConfig {
             beta2_max: 1e-3,
             min_force_n: 1.0,
             friction_credit: 0.0,
-            human_share: 0.0,
+            human_share: 0.5,
         }
     }
 }
@@ -117,6 +118,7 @@ impl EnvPassivityConfig {
             beta2_max: self.beta2_max,
             min_velocity_m_s: 1e-4,
             min_force_n: self.min_force_n,
+            human_port_applied: false,
         }
     }
 }

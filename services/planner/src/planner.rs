@@ -572,7 +572,7 @@ impl Planner {
                 applied += (before - after) * env.force[i];
                 intended += out.beta2 * env.force[i] * env.force[i];
             }
-            self.observer.adjust((applied - intended) * self.config.period_s);
+            self.observer.adjust_environment((applied - intended) * self.config.period_s);
         }
         self.trace.passivity_energy_j = self.observer.energy_j();
     }

@@ -506,3 +506,16 @@ fn planner_beta2_dissipates_the_environment_port_deficit_only_when_asked() {
     // the swing is never touched, the positions are not changed by β2
     assert!(c_on.iter().zip(&c_off).all(|(a, b)| a.velocity[0] == b.velocity[0] && a.position == b.position));
 }
+
+/// One α for both sides (§7.5): the planner's default share of the deficit booked for the
+/// handle is the haptic side's default `passivity.human_share`, so by default each side
+/// dissipates its part once (no double damping); the planner never hands β2's rest to a handle
+/// it does not drive.
+#[test]
+fn one_alpha_for_both_sides_by_default() {
+    let planner = PlannerConfig::default().passivity;
+    let haptic = henre_haptic::HapticConfig::default().passivity;
+    assert_eq!(planner.human_share, haptic.human_share);
+    assert_eq!(planner.human_share, 0.5);
+    assert!(haptic.human_port_applied && !planner.observer_config().human_port_applied);
+}
