@@ -4,9 +4,10 @@
 //! verdict, and in lockstep the clock source of the whole system).
 //!
 //! `[sim-plant]`: `fidelity` (reduced | hifi), `seed`, `scenario` (absent/"free": no contact,
-//! "soil": the default trench of `henre-soil`, or a soil config file `*.toml` relative to the
-//! deployment — a `henre_soil::SoilConfig`: ground, bucket, buried objects `[[objects.planes]]`,
-//! validated, unknown fields rejected), `config` (a plant config file, else the library
+//! "soil": the default trench of `henre-soil`, or a soil config file `*.toml` — a
+//! `henre_soil::SoilConfig`: ground, bucket, buried objects `[[objects.planes]]`, validated,
+//! unknown fields rejected; give an absolute path: the runtime re-parses the deployment with `/`
+//! as its directory, so a relative one resolves against `/`, as `config` does), `config` (a plant config file, else the library
 //! defaults), `ticks`, `initial_wrist_pose` (start at rest with the wrist at `[θ, r, z, φ]`).
 //!
 //! Option: `--summary-out FILE` writes, when the process stops, a TOML summary of the soil
