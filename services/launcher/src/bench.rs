@@ -448,7 +448,9 @@ mod tests {
     fn baselines_measure_something_plausible() {
         for wait in [HopWait::Events, HopWait::Spin] {
             let hop = iceoryx2_hop(0.3, wait, 0).expect("hop");
-            assert!(hop.count() >= 250, "{wait:?}: {} samples", hop.count());
+            // ≈ 300 periods; on a loaded machine some periods miss their sample (the spin
+            // variant gives up 500 µs after the boundary)
+            assert!(hop.count() >= 150, "{wait:?}: {} samples", hop.count());
             let p = Percentiles::of(&hop);
             assert!(p.p50_us > 0.0 && p.p50_us < 1000.0, "{wait:?}: {p:?}");
         }

@@ -47,7 +47,9 @@
 //! last unsatisfied input (inputs without events — heartbeats — spin with `sched_yield`, then
 //! back off to short sleeps); after `lockstep_stall_ms` of wall time it proceeds without the
 //! input and counts a stall (a dead peer must not freeze the machine: the watchdog then holds it
-//! safe). Stamps are simulated time `k·T`. Before tick 1 the plant waits until every service of the
+//! safe). `HENRE_LOCKSTEP_POLL=1` in a service's environment makes its lockstep waits poll with
+//! back-off only, as before the event-driven waits (to measure the difference; the samples read
+//! are the same). Stamps are simulated time `k·T`. Before tick 1 the plant waits until every service of the
 //! deployment has sent a heartbeat ([`Cycle::barrier`]); heartbeats have an iceoryx2 history of 1
 //! and waiting services refresh their connections, so start order does not matter.
 //!
@@ -177,6 +179,9 @@ pub struct Cycle {
     /// delay our outputs every period).
     next_timeouts: u32,
     mid_timeouts: u32,
+    /// Lockstep: block on events (default) or poll with back-off as before the event-driven waits
+    /// (`HENRE_LOCKSTEP_POLL=1`, for measuring the difference; same samples either way).
+    lockstep_events: bool,
 }
 
 /// Real-time wait budget once the waits keep timing out (ns).
@@ -213,6 +218,7 @@ impl Cycle {
             stopped: false,
             next_timeouts: 0,
             mid_timeouts: 0,
+            lockstep_events: std::env::var_os("HENRE_LOCKSTEP_POLL").is_none_or(|v| v.is_empty() || v == "0"),
         })
     }
 
@@ -427,8 +433,8 @@ impl Cycle {
                 (deadline - now).min(LOCKSTEP_BLOCK_NS)
             };
             let blocked = match inputs.iter_mut().find(|i| i.is_trigger() && i.has_events()) {
-                Some(i) => i.wait_event(block_ns)?,
-                None => false,
+                Some(i) if self.lockstep_events => i.wait_event(block_ns)?,
+                _ => false,
             };
             if !blocked {
                 backoff(&mut iter, now - start);
@@ -470,8 +476,8 @@ impl Cycle {
                 .rev()
                 .find(|i| i.has_events() && !((skip_triggers && i.is_trigger()) || i.satisfied(k)));
             let blocked = match first {
-                Some(i) => i.wait_event(block_ns)?,
-                None => false,
+                Some(i) if realtime || self.lockstep_events => i.wait_event(block_ns)?,
+                _ => false,
             };
             if !blocked {
                 if realtime {

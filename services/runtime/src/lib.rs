@@ -104,7 +104,7 @@ fn is_config_error_with(e: &(dyn std::error::Error + 'static), extra: impl Fn(&(
 /// fn run() -> Result<(), Box<dyn std::error::Error + Send + Sync>> { Ok(()) } // or anyhow::Result<()>
 /// fn main() -> std::process::ExitCode { henre_runtime::exit_status(run()) }
 /// ```
-pub fn exit_status<E: Into<Box<dyn std::error::Error + Send + Sync + 'static>>>(
+pub fn exit_status<E: AsRef<dyn std::error::Error + Send + Sync + 'static>>(
     result: Result<(), E>,
 ) -> std::process::ExitCode {
     exit_status_with(result, |_| false)
@@ -112,12 +112,14 @@ pub fn exit_status<E: Into<Box<dyn std::error::Error + Send + Sync + 'static>>>(
 
 /// [`exit_status`] with a service's own configuration errors (`extra` says which errors of the
 /// chain are, e.g. valve-io's "backend not available").
-pub fn exit_status_with<E: Into<Box<dyn std::error::Error + Send + Sync + 'static>>>(
+///
+/// `E` is `anyhow::Error` (its `as_ref()` is the error itself, so a `ConfigError` returned with
+/// `?` is found), [`RuntimeError`] or a `Box<dyn Error + Send + Sync>`.
+pub fn exit_status_with<E: AsRef<dyn std::error::Error + Send + Sync + 'static>>(
     result: Result<(), E>,
     extra: impl Fn(&(dyn std::error::Error + 'static)) -> bool,
 ) -> std::process::ExitCode {
     let Err(e) = result else { return std::process::ExitCode::SUCCESS };
-    let e: Box<dyn std::error::Error + Send + Sync + 'static> = e.into();
     let e: &(dyn std::error::Error + 'static) = e.as_ref();
     let config = is_config_error_with(e, extra);
     let mut text = format!("Error: {e}");
@@ -134,6 +136,12 @@ pub fn exit_status_with<E: Into<Box<dyn std::error::Error + Send + Sync + 'stati
     }
     eprintln!("{text}");
     std::process::ExitCode::from(if config { EXIT_CONFIG } else { 1 })
+}
+
+impl AsRef<dyn std::error::Error + Send + Sync + 'static> for RuntimeError {
+    fn as_ref(&self) -> &(dyn std::error::Error + Send + Sync + 'static) {
+        self
+    }
 }
 
 /// The common command line of every service:
@@ -359,10 +367,21 @@ mod tests {
         #[error("starting")]
         struct Wrap(#[source] ConfigError);
         assert!(is_config_error(&Wrap(ConfigError::invalid("a", 1, "b"))));
+        type Boxed = Box<dyn std::error::Error + Send + Sync>;
         assert_eq!(exit_status::<RuntimeError>(Ok(())), std::process::ExitCode::SUCCESS);
-        assert_eq!(exit_status(Err(Wrap(ConfigError::invalid("a", 1, "b")))), std::process::ExitCode::from(EXIT_CONFIG));
+        let wrapped: Boxed = Box::new(Wrap(ConfigError::invalid("a", 1, "b")));
+        assert_eq!(exit_status(Err(wrapped)), std::process::ExitCode::from(EXIT_CONFIG));
+        assert_eq!(exit_status(Err(RuntimeError::Config(ConfigError::invalid("a", 1, "b")))), std::process::ExitCode::from(EXIT_CONFIG));
         assert_eq!(exit_status(Err(ipc)), std::process::ExitCode::from(1));
-        let other = std::io::Error::other("backend missing");
+        // what the service mains return: a ConfigError raised with `?`, with or without context
+        let direct: anyhow::Result<()> = Err(ConfigError::invalid("a", 1, "b").into());
+        assert_eq!(exit_status(direct), std::process::ExitCode::from(EXIT_CONFIG));
+        let ctx: anyhow::Result<()> =
+            Err(anyhow::Error::from(ConfigError::invalid("a", 1, "b")).context("reading the section"));
+        assert_eq!(exit_status(ctx), std::process::ExitCode::from(EXIT_CONFIG));
+        let plain: anyhow::Result<()> = Err(anyhow::anyhow!("plant model diverged"));
+        assert_eq!(exit_status(plain), std::process::ExitCode::from(1));
+        let other: Boxed = Box::new(std::io::Error::other("backend missing"));
         assert_eq!(
             exit_status_with(Err(other), |e| e.to_string().contains("backend")),
             std::process::ExitCode::from(EXIT_CONFIG)
