@@ -95,7 +95,11 @@ fn soil_summary(soil: &Soil, n_objects: usize, ticks: u64, scenario: &str) -> So
         episodes_dropped: soil.episodes_dropped(),
         objects: (0..n_objects)
             .filter_map(|i| soil.object_stats(i))
-            .map(|s| ObjectSummary { episodes: s.episodes, first_contact_s: s.first_contact_s, max_peak_n: s.max_peak_n })
+            .map(|s| ObjectSummary {
+                episodes: s.episodes,
+                first_contact_s: s.first_contact_s,
+                max_peak_n: s.max_peak_n,
+            })
             .collect(),
         episodes: soil
             .all_episodes()
@@ -132,7 +136,8 @@ fn soil_config(rt: &Runtime, scenario: &str) -> anyhow::Result<SoilConfig> {
         return Ok(SoilConfig::default());
     }
     let p = rt.file.resolve(std::path::Path::new(scenario));
-    let text = std::fs::read_to_string(&p).with_context(|| format!("[sim-plant] scenario: soil config {}", p.display()))?;
+    let text =
+        std::fs::read_to_string(&p).with_context(|| format!("[sim-plant] scenario: soil config {}", p.display()))?;
     SoilConfig::from_toml_str(&text).with_context(|| format!("[sim-plant] scenario: soil config {}", p.display()))
 }
 
@@ -167,7 +172,10 @@ fn run() -> anyhow::Result<()> {
             .constrained_inverse(&pose, ControlPoint::Proximal)
             .map_err(|e| anyhow::anyhow!("[sim-plant] initial_wrist_pose {p:?}: {e}"))?;
         if sol.active != 0 {
-            anyhow::bail!("[sim-plant] initial_wrist_pose {p:?} is outside the workspace (constraint bits {:#x})", sol.active);
+            anyhow::bail!(
+                "[sim-plant] initial_wrist_pose {p:?} is outside the workspace (constraint bits {:#x})",
+                sol.active
+            );
         }
         let y = machine
             .try_actuators_from_joints(&sol.joints)

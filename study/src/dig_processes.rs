@@ -136,7 +136,8 @@ pub fn prepare(
     };
     file.set_field(ServiceId::Planner, "coupling_target", Value::String(target.into()));
     let text = file.to_toml().map_err(|e| cfg_err(e.to_string()))?;
-    let file = DeploymentFile::parse(&text, "henre dig deployment", Path::new("/")).map_err(|e| cfg_err(e.to_string()))?;
+    let file =
+        DeploymentFile::parse(&text, "henre dig deployment", Path::new("/")).map_err(|e| cfg_err(e.to_string()))?;
     let haptic_args: Vec<String> = [
         "--device",
         "operator",
@@ -356,7 +357,8 @@ fn evaluate(
     // haptic summary: the operator's counters and phase transitions
     let hpath = run_dir.join("haptic-summary.json");
     let htext = std::fs::read_to_string(&hpath).map_err(|e| cfg_err(format!("{}: {e}", hpath.display())))?;
-    let h: serde_json::Value = serde_json::from_str(&htext).map_err(|e| cfg_err(format!("{}: {e}", hpath.display())))?;
+    let h: serde_json::Value =
+        serde_json::from_str(&htext).map_err(|e| cfg_err(format!("{}: {e}", hpath.display())))?;
     let dev = &h["device"];
     let mut transitions: Vec<(u64, DigPhase)> = Vec::new();
     for t in dev["transitions"].as_array().ok_or_else(|| cfg_err("haptic summary: no transitions"))? {
@@ -448,10 +450,12 @@ fn evaluate(
     if ps.episodes_dropped > 0 {
         return Err(cfg_err(format!("the soil's episode log dropped {} episodes", ps.episodes_dropped)));
     }
-    let first_contact =
-        ps.objects.iter().filter_map(|o| o.first_contact_s).filter(|t| *t <= duration_s).fold(None, |a: Option<f64>, b| {
-            Some(a.map_or(b, |a| a.min(b)))
-        });
+    let first_contact = ps
+        .objects
+        .iter()
+        .filter_map(|o| o.first_contact_s)
+        .filter(|t| *t <= duration_s)
+        .fold(None, |a: Option<f64>, b| Some(a.map_or(b, |a| a.min(b))));
     let removed = truth[last_tick as usize].map_or(0.0, |t| t.removed_volume_m3);
     let planner_input_faults =
         planner_faults.iter().filter(|(k, _)| *k <= last_tick).map(|(_, f)| *f).max().unwrap_or(0);

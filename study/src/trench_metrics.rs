@@ -159,7 +159,7 @@ impl TrenchMetrics {
                 *p = p.max(f);
             }
         }
-        if self.keep_series && self.ticks % SERIES_EVERY == 0 {
+        if self.keep_series && self.ticks.is_multiple_of(SERIES_EVERY) {
             let s = &mut self.series;
             s.t.push(t.time_s);
             s.force_true_n.push(f);

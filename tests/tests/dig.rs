@@ -73,7 +73,8 @@ fn a_short_trench_through_the_processes_hits_the_object_and_repeats() -> anyhow:
     assert!(a.beta_rz_mean_in_soil < 1.0, "half shaping lowers β in soil: {a:?}");
     // the interface counts through the last tick, the recording two ticks less
     assert!(
-        ra.display_saturated_ticks <= ra.haptic_saturated_cycles && ra.haptic_saturated_cycles <= ra.display_saturated_ticks + 2,
+        ra.display_saturated_ticks <= ra.haptic_saturated_cycles
+            && ra.haptic_saturated_cycles <= ra.display_saturated_ticks + 2,
         "the display force is the interface's: {ra:?}"
     );
     let (b, rb, dir_b) = run("dig_b", &cfg)?;

@@ -34,9 +34,9 @@ use std::path::PathBuf;
 use anyhow::{Context, bail};
 use henre_machine::Machine;
 use henre_planner::CouplingTarget;
-use henre_study::dig::ShapingController;
 use henre_sim_plant::Fidelity;
 use henre_sim_plant::soil::BuriedPlaneConfig;
+use henre_study::dig::ShapingController;
 use henre_study::dig::{self, TrialConfig};
 
 #[derive(clap::Args)]
@@ -143,7 +143,6 @@ pub fn run(a: DigArgs) -> anyhow::Result<()> {
         skill: a.skill,
         aggressiveness: a.aggressiveness,
         keep_series: !a.no_plot,
-        ..TrialConfig::default()
     };
     let machine = Machine::jd47();
     if let Some(seeds) = &a.study {
@@ -152,7 +151,10 @@ pub fn run(a: DigArgs) -> anyhow::Result<()> {
         }
         let (trials, summary) = dig::run_study(&machine, &cfg, seeds)?;
         if a.json {
-            println!("{}", serde_json::json!({ "mode": "in-process", "seeds": seeds, "summary": summary, "trials": trials }));
+            println!(
+                "{}",
+                serde_json::json!({ "mode": "in-process", "seeds": seeds, "summary": summary, "trials": trials })
+            );
             return Ok(());
         }
         println!(
@@ -188,9 +190,14 @@ pub fn run(a: DigArgs) -> anyhow::Result<()> {
         stop.install_signal_handlers().context("installing the Ctrl-C handler")?;
         let prefix = henre_runtime::ScopedPrefix::new("dig");
         if !a.json {
-            eprintln!("henre dig: through the processes (lockstep, prefix {}), run dir {}", prefix.as_str(), out.display());
+            eprintln!(
+                "henre dig: through the processes (lockstep, prefix {}), run dir {}",
+                prefix.as_str(),
+                out.display()
+            );
         }
-        let (m, s, run) = henre_study::dig_processes::run_trial_processes(&machine, &cfg, &out, prefix.as_str(), &stop)?;
+        let (m, s, run) =
+            henre_study::dig_processes::run_trial_processes(&machine, &cfg, &out, prefix.as_str(), &stop)?;
         (m, s, Some(run))
     };
     let mode = if processes.is_some() { "processes" } else { "in-process" };
@@ -216,9 +223,18 @@ pub fn run(a: DigArgs) -> anyhow::Result<()> {
         "dig ({}, {mode}, {} plant, seed {}): {:.1} s, {} cycles, {} passes, {:.1} s wall",
         m.controller, m.plant, m.seed, m.duration_s, m.cycles_completed, m.passes, m.wall_seconds
     );
-    println!("  object: largest peak {:.0} N, all peaks mean {:.0} N, {} hits, detected {}", m.object_largest_peak_n, m.object_all_peaks_mean_n, m.object_hits, m.detected);
-    println!("  digging: peak mean {:.0} N, force mean {:.0} N, β(r,z) mean in soil {:.2}", m.digging_peak_mean_n, m.digging_force_mean_n, m.beta_rz_mean_in_soil);
-    println!("  productivity {:.3} m³/min ({:.3} m³ removed), haptic force mean {:.2} N", m.productivity_m3_per_min, m.removed_m3, m.haptic_force_mean_n);
+    println!(
+        "  object: largest peak {:.0} N, all peaks mean {:.0} N, {} hits, detected {}",
+        m.object_largest_peak_n, m.object_all_peaks_mean_n, m.object_hits, m.detected
+    );
+    println!(
+        "  digging: peak mean {:.0} N, force mean {:.0} N, β(r,z) mean in soil {:.2}",
+        m.digging_peak_mean_n, m.digging_force_mean_n, m.beta_rz_mean_in_soil
+    );
+    println!(
+        "  productivity {:.3} m³/min ({:.3} m³ removed), haptic force mean {:.2} N",
+        m.productivity_m3_per_min, m.removed_m3, m.haptic_force_mean_n
+    );
     if let Some(r) = &processes {
         println!(
             "  processes: ended {} at tick {}, lockstep stalls {}, planner input faults {}, recording {}",
