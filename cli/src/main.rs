@@ -31,7 +31,8 @@ enum Command {
     Demo(cmd::demo::DemoArgs),
     /// Benchmarks (pipeline latency, ...).
     Bench(cmd::bench::BenchArgs),
-    /// The digging study: a simulated operator digs a trench with a buried object (in-process loop).
+    /// The digging study: a simulated operator digs a trench with a buried object, through the
+    /// multi-process system in lockstep (`--in-process`: in this process; `--study`: always in process).
     Dig(cmd::dig::DigArgs),
     /// Sim-to-real gap diagnosis.
     Gap(cmd::gap::GapArgs),
