@@ -4,7 +4,10 @@
 //! normalised per channel by the measured standard deviation ([`Trace::scales`]), summed per
 //! channel × regime × time bin. The location is stated within the channel kind (position,
 //! velocity, pressure, flow) with the largest normalised residual: the channel with the largest
-//! share of that kind's residual energy and the regime with the largest share of it.
+//! share of that kind's residual energy and the regime with the largest share of it. Each
+//! channel's noise floor (at rest and in motion) is taken off first; a bootstrap over the time
+//! bins gives the named channel's support and names at most one near-tied runner-up
+//! ([`Location::alternatives`]).
 //!
 //! **Attribute**: every candidate effect of the plant's effect library (all but `sensor_noise`,
 //! which is a property of the measurement, not of the model) is switched on over the current
@@ -527,6 +530,9 @@ fn paired(before: &[(f64, f64)], after: &[(f64, f64)]) -> (f64, f64) {
     (1.0 - sa / sb, t)
 }
 
+/// Sample counts per class (at rest, moving) × channel × time bin.
+type ClassBins = [Vec<Vec<f64>>; 2];
+
 /// Localises a residual over traces (baseline model).
 pub fn localise(
     parts: &[(&Trace, Vec<Window>)],
@@ -543,7 +549,7 @@ pub fn localise(
     let mut bin_means: Vec<[Vec<f64>; 2]> = vec![[Vec::new(), Vec::new()]; N_CHANNELS];
     let mut maps = Maps { time_bins_s: bin_s, ..Maps::default() };
     // per part: each channel's energy and sample count per time bin (for the bootstrap)
-    let mut part_bins: Vec<(Vec<Vec<f64>>, [Vec<Vec<f64>>; 2])> = Vec::new();
+    let mut part_bins: Vec<(Vec<Vec<f64>>, ClassBins)> = Vec::new();
     let mut t_base = 0.0;
     for (trace, ws) in parts {
         let regimes = classify(trace, machine);
@@ -695,25 +701,28 @@ pub fn localise(
     };
     let support = support_of(ch);
     let mut alternatives = Vec::new();
-    if let Some(&alt) = kind_channels.iter().filter(|&&c| c != ch).max_by(|&&a, &&b| {
-        support_of(a).total_cmp(&support_of(b)).then(cell[a].iter().sum::<f64>().total_cmp(&cell[b].iter().sum()))
-    }) {
-        if support_of(alt) >= LOCATION_TIE_SUPPORT {
-            let (mut ag, mut ashare) = (Regime::Rest, 0.0);
-            for g in Regime::ALL {
-                let s = cell[alt][g as usize] / kind_total.max(1e-300);
-                if s > ashare {
-                    ashare = s;
-                    ag = g;
-                }
+    if let Some(&alt) = kind_channels
+        .iter()
+        .filter(|&&c| c != ch)
+        .max_by(|&&a, &&b| {
+            support_of(a).total_cmp(&support_of(b)).then(cell[a].iter().sum::<f64>().total_cmp(&cell[b].iter().sum()))
+        })
+        .filter(|&&a| support_of(a) >= LOCATION_TIE_SUPPORT)
+    {
+        let (mut ag, mut ashare) = (Regime::Rest, 0.0);
+        for g in Regime::ALL {
+            let s = cell[alt][g as usize] / kind_total.max(1e-300);
+            if s > ashare {
+                ashare = s;
+                ag = g;
             }
-            alternatives.push(LocationAlternative {
-                channel: CHANNEL_NAMES[alt].to_string(),
-                regime: ag.name().to_string(),
-                share: ashare,
-                support: support_of(alt),
-            });
         }
+        alternatives.push(LocationAlternative {
+            channel: CHANNEL_NAMES[alt].to_string(),
+            regime: ag.name().to_string(),
+            share: ashare,
+            support: support_of(alt),
+        });
     }
     let mut statement = format!(
         "{:.0} % of the {} residual is on {} {} ({:.0} % is on {} in all regimes)",
@@ -765,7 +774,7 @@ fn bootstrap_wins(bins: &[Vec<f64>], channels: usize, n: usize) -> Vec<usize> {
     if bins.is_empty() || channels == 0 {
         return wins;
     }
-    let mut rng = rand_pcg::Pcg64Mcg::seed_from_u64(0x10ca_7e);
+    let mut rng = rand_pcg::Pcg64Mcg::seed_from_u64(0x0010_ca7e);
     let mut tot = vec![0.0; channels];
     for _ in 0..n {
         tot.iter_mut().for_each(|t| *t = 0.0);

@@ -137,8 +137,8 @@ pub fn score_location(
 ) -> (bool, bool) {
     let top = truth_ranking.first().map_or(0.0, |r| r.2);
     let matches = |ch: &str, rg: &str| -> bool {
-        (ch == truth.channel && rg == truth.regime)
-            || (ch == truth.channel && truth_ranking.iter().any(|r| r.0 == ch && r.1 == rg && r.2 >= 0.5 * top))
+        ch == truth.channel
+            && (rg == truth.regime || truth_ranking.iter().any(|r| r.0 == ch && r.1 == rg && r.2 >= 0.5 * top))
     };
     let named = matches(&found.channel, &found.regime);
     let alt = found.alternatives.first().is_some_and(|a| matches(&a.channel, &a.regime));
@@ -298,7 +298,12 @@ mod tests {
             support: 0.6,
             alternatives: alts
                 .iter()
-                .map(|(c, g)| LocationAlternative { channel: (*c).into(), regime: (*g).into(), share: 0.2, support: 0.3 })
+                .map(|(c, g)| LocationAlternative {
+                    channel: (*c).into(),
+                    regime: (*g).into(),
+                    share: 0.2,
+                    support: 0.3,
+                })
                 .collect(),
         }
     }
@@ -333,7 +338,11 @@ mod tests {
         // only the first alternative counts: a wider set earns nothing
         assert_eq!(
             score_location(
-                &loc("swing_velocity", "flow_limited", &[("boom_velocity", "flow_limited"), ("bucket_velocity", "flow_limited")]),
+                &loc(
+                    "swing_velocity",
+                    "flow_limited",
+                    &[("boom_velocity", "flow_limited"), ("bucket_velocity", "flow_limited")]
+                ),
                 &truth,
                 &r
             ),
