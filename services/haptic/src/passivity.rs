@@ -54,6 +54,11 @@ pub struct PassivityConfig {
     /// the human port's share as done by another component (the planner's observer, whose α part
     /// the haptic side's β1 dissipates): then no rest of β2 is handed to the human port.
     pub human_port_applied: bool,
+    /// β2 is applied by the caller (one observer for both ports, e.g. a test's stand-in machine).
+    /// `false` (default) in the haptic interface of the real system: the planner applies β2 from
+    /// its own observer, so the interface's β2 output is not acted on and no rest of β1 is handed
+    /// to it — β1 keeps its share even while the display saturates.
+    pub environment_port_applied: bool,
 }
 
 impl Default for PassivityConfig {
@@ -67,6 +72,7 @@ impl Default for PassivityConfig {
             min_velocity_m_s: 1e-4,
             min_force_n: 1.0,
             human_port_applied: true,
+            environment_port_applied: false,
         }
     }
 }
@@ -272,7 +278,7 @@ impl PassivityObserver {
             // what a port could not dissipate last cycle (its caller's `adjust_*`) is the other
             // port's now, if that one can act: with one port saturated (the display's force limit,
             // a rod-speed limit) the split alone would leave V_s negative cycle after cycle
-            if e_ok {
+            if e_ok && self.cfg.environment_port_applied {
                 let moved = self.human_cut_j.min(to_h);
                 to_h -= moved;
                 to_e += moved;
@@ -289,7 +295,9 @@ impl PassivityObserver {
             let cap2 = if e_ok { self.cfg.beta2_max * fe2 * dt_s } else { 0.0 };
             let (mut d1, mut d2) = (to_h.min(cap1), to_e.min(cap2));
             let (rest1, rest2) = (to_h - d1, to_e - d2);
-            d2 = (d2 + rest1).min(cap2);
+            if self.cfg.environment_port_applied {
+                d2 = (d2 + rest1).min(cap2);
+            }
             if self.cfg.human_port_applied {
                 d1 = (d1 + rest2).min(cap1);
             }

@@ -32,6 +32,8 @@ fn simulate(passivity: bool, feedforward_gain: f64, human_share: f64, t_end_s: f
     // share the deficit between the ports: the environment port's β2 is applied by the "planner"
     // below (a velocity reduction −β2 F_e of the machine)
     cfg.passivity.human_share = human_share;
+    // one observer for both ports here: the stand-in machine below applies the interface's β2
+    cfg.passivity.environment_port_applied = true;
     let s_v = cfg.mapping.velocity_scale;
     let mut iface = HapticInterface::new(&cfg).unwrap();
     // hand: 0.3 kg, 600 N/m grip, lightly damped, aiming 1 cm (25 cm at the bucket) into the object

@@ -119,6 +119,7 @@ impl EnvPassivityConfig {
             min_velocity_m_s: 1e-4,
             min_force_n: self.min_force_n,
             human_port_applied: false,
+            environment_port_applied: true,
         }
     }
 }

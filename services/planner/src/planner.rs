@@ -122,6 +122,8 @@ pub struct PlannerTrace {
     /// v_dc `[ṙ, ż, φ̇]` (Eq. 7.1) and β for (r, z) and φ.
     pub controller: u32,
     pub shaping_force: [f64; 3],
+    /// τ_φ of `shaping_force` about the command's control point: what β_φ uses (N·m).
+    pub shaping_torque_nm: f64,
     pub v_dc: [f64; 3],
     pub beta: [f64; 2],
     /// Stage 7b (§7.5): the environment-port controller acted on this cycle's command
@@ -250,7 +252,7 @@ impl Planner {
             self.trace.estimate_valid = false;
             return self.hold();
         }
-        self.estimate(sensors, control_point(haptic.flags));
+        self.estimate(sensors);
         // 2 — interpret
         let point = match self.interpret(haptic) {
             Intent::Hold => return self.hold(),
@@ -311,7 +313,7 @@ impl Planner {
 
     /// Stage 1b: rod speeds from the filtered difference of the measured actuators, and the
     /// pressure-based estimate F̂_e (Eq. 5.36–5.38) at the measured joints.
-    fn estimate(&mut self, sensors: &SensorFrame, point: ControlPoint) {
+    fn estimate(&mut self, sensors: &SensorFrame) {
         let y = sensors.position;
         let dt = self.config.period_s;
         let alpha = dt / (self.config.rate_filter_s + dt);
@@ -332,29 +334,31 @@ impl Planner {
         let cell = (self.config.shaping.force_source == ForceSource::LoadCell
             && sensors.valid & sensor_bits::LOAD_CELL != 0)
             .then_some(&sensors.load_cell_n);
-        self.trace.shaping_force = self.shaping_force(cell, point);
+        self.trace.shaping_force = self.shaping_force(cell);
     }
 
     /// F_e for shaping, feed-forward and the feedback's `bucket_force` from the configured
-    /// source, as the wrench at the command's control point `point`: F_r, F_z and the moment τ_φ
-    /// about that point — the force that pairs with the task velocity v_dc = [ṙ, ż, φ̇] of that
-    /// point (power F·v). The estimator reports τ_φ about its own `estimator.point`; with the
-    /// wrist as control point and the estimate at the tip, a tip force F adds its lever:
-    /// τ_wrist = τ_tip + a4 (F_r sin φ − F_z cos φ) (the tip is P03 − a4 (cos φ, sin φ)).
-    /// Without it a bucket curl that drives the tip into an object is not seen by β_φ at all
-    /// (the soil's torque about the tip is small), and the machine keeps pushing. The load cell
-    /// (readings in the simulated plant's stick-frame convention,
-    /// [`LoadCell::stick_frame_force`]) gives F_r, F_z; τ_φ stays the pressure estimate's.
-    fn shaping_force(&self, sensors_load_cell: Option<&[f64; 3]>, point: ControlPoint) -> [f64; 3] {
+    /// source, at the estimator's `estimator.point` (default the tip). The load cell (readings in
+    /// the simulated plant's stick-frame convention, [`LoadCell::stick_frame_force`]) gives
+    /// F_r, F_z; τ_φ stays the pressure estimate's.
+    fn shaping_force(&self, sensors_load_cell: Option<&[f64; 3]>) -> [f64; 3] {
         let est = self.trace.force_estimate;
-        let mut f = est;
         if let Some(cell) = sensors_load_cell
             && let Some(c) = self.load_cell.stick_frame_force(&self.trace.measured_joints, cell)
             && c.iter().all(|v| v.is_finite())
         {
-            f = [c[0], c[1], est[2]];
+            return [c[0], c[1], est[2]];
         }
-        // moment transfer from the estimator's point to the control point (same F_r, F_z)
+        est
+    }
+
+    /// τ_φ of `f` (a wrench at the estimator's point) about the control point `point`: the
+    /// moment that pairs with the φ̇ of v_dc (power τ φ̇ at a fixed control point). With the wrist
+    /// as control point and the estimate at the tip, the tip force adds its lever:
+    /// τ_wrist = τ_tip + a4 (F_r sin φ − F_z cos φ) (the tip is P03 − a4 (cos φ, sin φ)). Without
+    /// it a bucket curl that drives the tip into an object is not seen by β_φ at all (the soil's
+    /// torque about the tip is small) and the machine pushes on to the relief pressure.
+    fn torque_about(&self, f: &[f64; 3], point: ControlPoint) -> f64 {
         let lever = |p: ControlPoint| match p {
             ControlPoint::Proximal => 0.0,
             ControlPoint::Distal => self.machine.dh.a4_m,
@@ -364,13 +368,13 @@ impl Planner {
             WrenchPoint::Tip => ControlPoint::Distal,
         };
         let a = lever(from) - lever(point);
-        if a != 0.0 {
-            // θ2 + θ3 + θ4 = φ + π: the Jacobian's row of θ4, −a4 sin(θ234) F_r + a4 cos(θ234) F_z
-            let q = &self.trace.measured_joints;
-            let (s24, c24) = (q[1] + q[2] + q[3]).sin_cos();
-            f[2] += a * (-s24 * f[0] + c24 * f[1]);
+        if a == 0.0 {
+            return f[2];
         }
-        f
+        // θ2 + θ3 + θ4 = φ + π: the Jacobian's row of θ4, −a4 sin(θ234) F_r + a4 cos(θ234) F_z
+        let q = &self.trace.measured_joints;
+        let (s24, c24) = (q[1] + q[2] + q[3]).sin_cos();
+        f[2] + a * (-s24 * f[0] + c24 * f[1])
     }
 
     /// Stage 6: the controller in force, v_dc = v_b + k_p (x_b − x_m) (Eq. 7.1) in (r, z, φ),
@@ -382,7 +386,9 @@ impl Planner {
         let (xb, xm, vb) = (self.trace.achievable_pose, self.trace.measured_pose, self.trace.achievable_velocity);
         let v_dc = [vb[1] + kp * (xb[1] - xm[1]), vb[2] + kp * (xb[2] - xm[2]), vb[3] + kp * wrap_angle(xb[3] - xm[3])];
         self.trace.v_dc = v_dc;
-        let f_e = self.trace.shaping_force;
+        let sf = self.trace.shaping_force;
+        let f_e = [sf[0], sf[1], self.torque_about(&sf, control_point(h.flags))];
+        self.trace.shaping_torque_nm = f_e[2];
         self.trace.beta = if controller == ShapingController::Off {
             [1.0, 1.0]
         } else {

@@ -53,9 +53,9 @@ fn wrist_torque(m: &Machine, q: &[f64; 4], f: [f64; 3]) -> f64 {
     f[2] + lever_moment(m, q, f[0], f[1])
 }
 
-/// τ_φ for shaping (and feed-forward and `bucket_force`) is the moment about the command's
-/// control point, the one v_dc's φ̇ belongs to: a tip estimate moved to the wrist equals the
-/// estimator's own wrist wrench, and the other way round; F_r, F_z are unchanged.
+/// τ_φ for β_φ is the moment about the command's control point, the one v_dc's φ̇ belongs to: a
+/// tip estimate moved to the wrist equals the estimator's own wrist wrench, and the other way
+/// round. (`shaping_force`, the feed-forward and `bucket_force` stay at the estimator's point.)
 #[test]
 fn shaping_force_is_the_wrench_at_the_control_point() {
     let m = Machine::jd47();
@@ -72,7 +72,8 @@ fn shaping_force_is_the_wrench_at_the_control_point() {
             h.flags |= haptic_flags::DISTAL;
         }
         p.step(&frame_with_wrench(&m, &q, want, 1), &h);
-        (p.trace().force_estimate, p.trace().shaping_force)
+        let t = p.trace();
+        (t.force_estimate, [t.shaping_force[0], t.shaping_force[1], t.shaping_torque_nm])
     };
     let (est_tip, wrist_from_tip) = at(WrenchPoint::Tip, false);
     let (est_wrist, wrist_from_wrist) = at(WrenchPoint::Wrist, false);
@@ -137,12 +138,10 @@ fn the_estimate_in_the_cycle_reads_the_wrench_the_pressures_carry() {
     for i in 0..3 {
         assert!((got[i] - want[i]).abs() < 1e-6 * 3000.0, "{got:?} vs {want:?}");
     }
-    // reported to the haptic side at the command's control point (the wrist here): F_r, F_z
-    // as estimated, τ_φ about the wrist (see the moment-transfer test below)
+    assert_eq!(fb.bucket_force, got, "reported to the haptic side");
     assert_eq!(p.config().estimator.point, WrenchPoint::Tip);
-    assert_eq!(fb.bucket_force[..2], got[..2], "reported to the haptic side");
-    assert_eq!(fb.bucket_force, p.trace().shaping_force);
-    assert!((fb.bucket_force[2] - wrist_torque(&m, &q, want)).abs() < 1e-6 * 3000.0, "{fb:?}");
+    // β_φ takes τ_φ about the command's control point (the wrist here)
+    assert!((p.trace().shaping_torque_nm - wrist_torque(&m, &q, want)).abs() < 1e-6 * 3000.0);
     // no valid pressures: the zero wrench, counted in the estimator, the planner keeps running
     let mut bad = f;
     bad.valid &= !henre_shared_types::sensor_bits::CAP_PRESSURE;
@@ -444,17 +443,15 @@ fn load_cell_source_uses_the_load_cell_when_valid_else_the_estimate() {
     let mut p = Planner::new(&cfg, &m).unwrap();
     let (_, fb) = p.step(&f, &command(x, [0.0; 4], true, 1));
     let cell = henre_force::LoadCell::new(&m).stick_frame_force(&p.trace().measured_joints, &f.load_cell_n).unwrap();
-    // F_r, F_z from the load cell; τ_φ the estimate's, moved to the wrist with the cell's force
-    let tau = p.trace().force_estimate[2] + lever_moment(&m, &q, cell[0], cell[1]);
-    assert_eq!(fb.bucket_force[..2], cell[..2]);
-    assert!((fb.bucket_force[2] - tau).abs() < 1e-9 * 4000.0, "{fb:?} vs τ {tau}");
+    assert_eq!(fb.bucket_force, [cell[0], cell[1], p.trace().force_estimate[2]]);
     assert_eq!(p.trace().shaping_force, fb.bucket_force);
+    // β_φ: the estimate's τ_φ moved to the wrist with the cell's force
+    let tau = p.trace().force_estimate[2] + lever_moment(&m, &q, cell[0], cell[1]);
+    assert!((p.trace().shaping_torque_nm - tau).abs() < 1e-9 * 4000.0, "τ {tau}");
     // the frame does not flag the load cell: the pressure estimate
     f.valid &= !henre_shared_types::sensor_bits::LOAD_CELL;
     let (_, fb) = p.step(&f, &command(x, [0.0; 4], true, 2));
-    let est = p.trace().force_estimate;
-    assert_eq!(fb.bucket_force[..2], est[..2]);
-    assert!((fb.bucket_force[2] - est[2] - lever_moment(&m, &q, est[0], est[1])).abs() < 1e-9 * 4000.0);
+    assert_eq!(fb.bucket_force, p.trace().force_estimate);
 }
 
 /// §7.5 in the planner: the bucket keeps moving out against a 5 kN tip force (work on the
@@ -518,4 +515,5 @@ fn one_alpha_for_both_sides_by_default() {
     assert_eq!(planner.human_share, haptic.human_share);
     assert_eq!(planner.human_share, 0.5);
     assert!(haptic.human_port_applied && !planner.observer_config().human_port_applied);
+    assert!(!haptic.environment_port_applied && planner.observer_config().environment_port_applied);
 }
