@@ -37,10 +37,12 @@ fn one_pass_per_controller_is_seeded_and_shaping_yields() {
     assert!(half.digging_peak_mean_n < off.digging_peak_mean_n, "{} vs {}", half.digging_peak_mean_n, off.digging_peak_mean_n);
 }
 
-/// Tables 7.4–7.6 ordering over twenty seeds (≈ 2 min): all object peaks, digging peaks and
-/// productivity half < full < off. (The largest object peak is not asserted: with the operator
-/// of this build full comes out 7 % above off, see docs/haptic-feedback.md; all peaks: full and
-/// off within 0.05 %.)
+/// Tables 7.4–7.6 ordering over twenty seeds (≈ 1.5–5 min): largest object peak, all object
+/// peaks, digging peaks and productivity half < full < off. Measured on the build that added
+/// this (docs/haptic-feedback.md): largest 2 976 / 5 498 / 9 522 N, all peaks 2 334 / 3 605 /
+/// 5 833 N, digging peaks 2 748 / 4 121 / 4 659 N, productivity 0.053 / 0.072 / 0.095 m³/min;
+/// the smallest margin is full vs off digging peaks (538 N, 12 %). Detection is not asserted
+/// (with "off" the operator still reports none).
 #[test]
 #[ignore]
 fn study_orders_half_full_off() {
@@ -48,8 +50,14 @@ fn study_orders_half_full_off() {
     let seeds: Vec<u64> = (1..=20).collect();
     let (_, s) = run_study(&m, &TrialConfig::default(), &seeds).unwrap();
     let (half, full, off) = (&s[0], &s[1], &s[2]);
-    assert!(half.object_largest_peak_n < full.object_largest_peak_n.min(off.object_largest_peak_n), "{s:?}");
-    assert!(half.object_all_peaks_mean_n < full.object_all_peaks_mean_n && full.object_all_peaks_mean_n < off.object_all_peaks_mean_n, "{s:?}");
-    assert!(half.digging_peak_mean_n < full.digging_peak_mean_n && full.digging_peak_mean_n < off.digging_peak_mean_n, "{s:?}");
-    assert!(half.productivity_m3_per_min < full.productivity_m3_per_min && full.productivity_m3_per_min < off.productivity_m3_per_min, "{s:?}");
+    eprintln!("{s:#?}");
+    let ordered = |name: &str, f: &dyn Fn(&henre_study::dig::ControllerSummary) -> f64| {
+        assert!(f(half) < f(full) && f(full) < f(off), "{name}: half {} full {} off {}", f(half), f(full), f(off));
+    };
+    ordered("largest object peak", &|c| c.object_largest_peak_n);
+    ordered("all object peaks", &|c| c.object_all_peaks_mean_n);
+    ordered("digging peaks", &|c| c.digging_peak_mean_n);
+    ordered("productivity", &|c| c.productivity_m3_per_min);
+    // shaping limits the force on the object: full's largest peak well below off's
+    assert!(full.object_largest_peak_n < 0.8 * off.object_largest_peak_n, "{s:?}");
 }
