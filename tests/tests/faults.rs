@@ -306,7 +306,20 @@ fn a_stalling_producer_is_held_then_released_and_a_hung_one_stays_held() -> anyh
             .map(|w| (w[0], w[1]))
     };
     let stalled = h.wait_until(Duration::from_secs(5), |l| stall_window(l).is_some())?;
-    assert!(stalled, "the producer did not stall");
+    if !stalled {
+        let l = &h.probe.log;
+        let sup = beats_of(l, ServiceId::Supervisor);
+        let widest = sup.windows(2).max_by_key(|w| w[1].saturating_sub(w[0])).map(|w| (w[0], w[1]));
+        let vio_in = widest.map(|(a, b)| beats_of(l, ServiceId::ValveIo).iter().filter(|t| **t > a && **t < b).count());
+        let around: Vec<(u64, u64)> = widest.map_or(vec![], |(a, b)| {
+            l.heartbeats
+                .iter()
+                .filter(|r| r.s.header.source == ServiceId::ValveIo as u32 && r.s.header.tick + 5 > a && r.s.header.tick < b + 5)
+                .map(|r| (r.s.header.tick, r.at_ns / 1000))
+                .collect()
+        });
+        panic!("the producer did not stall: widest gap of its heartbeat ticks {widest:?}, valve-io beats inside {vio_in:?}, {} producer beats; valve-io (tick, rx µs) around: {around:?}", sup.len());
+    }
     h.run_for(Duration::from_millis(400))?;
     let (from, to) = stall_window(&h.probe.log).expect("stall");
     let log = &h.probe.log;

@@ -21,9 +21,11 @@
 //!   stage never steps tick `k` before `k`'s wake-up time (e.g. a lag-1 input satisfied early),
 //!   it then sleeps to the wake-up time if that is still ahead.
 //! - When the budget ends first the service steps with what it has (stale inputs are the
-//!   components' business). After [`DEGRADE_AFTER`] consecutive timed-out waits (the producer is
-//!   dead or stopped) the budget shrinks to [`DEGRADED_SPIN_NS`], so the service's own outputs are
-//!   not delayed by a dead peer every period; one satisfied wait restores it. (Degrading after a
+//!   components' business). After [`DEGRADE_AFTER`] consecutive timed-out waits with no sample
+//!   arriving in between (the producer is dead or stopped) the budget shrinks to
+//!   [`DEGRADED_SPIN_NS`], so the service's own outputs are not delayed by a dead peer every
+//!   period; one satisfied wait, or a sample that arrived after a timed-out wait (the producer is
+//!   alive, only late), restores it. (Degrading after a
 //!   *single* timeout, as before the event-driven waits, made one late producer cascade into
 //!   runs of late cycles.)
 //! - Inputs without a listener (an implementation of [`Awaitable`] outside this crate, an event
@@ -179,6 +181,10 @@ pub struct Cycle {
     /// delay our outputs every period).
     next_timeouts: u32,
     mid_timeouts: u32,
+    /// Samples of the awaited inputs received when the last wait of `next` / `await_inputs`
+    /// timed out: more by the next wait means the producer is alive (late), not gone.
+    next_seen: u64,
+    mid_seen: u64,
     /// Lockstep: block on events (default) or poll with back-off as before the event-driven waits
     /// (`HENRE_LOCKSTEP_POLL=1`, for measuring the difference; same samples either way).
     lockstep_events: bool,
@@ -218,6 +224,8 @@ impl Cycle {
             stopped: false,
             next_timeouts: 0,
             mid_timeouts: 0,
+            next_seen: 0,
+            mid_seen: 0,
             lockstep_events: std::env::var_os("HENRE_LOCKSTEP_POLL").is_none_or(|v| v.is_empty() || v == "0"),
         })
     }
@@ -363,7 +371,7 @@ impl Cycle {
         if self.stop.is_set() {
             return Ok(None);
         }
-        self.next_timeouts = if ok { 0 } else { self.next_timeouts.saturating_add(1) };
+        (self.next_timeouts, self.next_seen) = after_wait(ok, self.next_timeouts, self.next_seen, inputs);
         if follower && monotonic_ns() < wake {
             // never step tick k before its wake-up time
             sleep_until_ns(wake);
@@ -511,7 +519,7 @@ impl Cycle {
                 self.stalls += 1;
             }
         } else {
-            self.mid_timeouts = if ok { 0 } else { self.mid_timeouts.saturating_add(1) };
+            (self.mid_timeouts, self.mid_seen) = after_wait(ok, self.mid_timeouts, self.mid_seen, inputs);
         }
         Ok(ok)
     }
@@ -562,6 +570,26 @@ impl Cycle {
 impl Drop for Cycle {
     fn drop(&mut self) {
         let _ = self.finish();
+    }
+}
+
+/// Samples the awaited `inputs` received so far.
+fn received(inputs: &[&mut dyn Awaitable]) -> u64 {
+    inputs.iter().map(|i| i.received_count()).sum()
+}
+
+/// Consecutive timed-out waits and the sample count after a real-time wait: a satisfied wait
+/// resets them; a timed-out one counts only if no awaited sample arrived since the previous
+/// timed-out wait (a producer that is alive but late must keep the full budget, or it would
+/// never be caught again).
+fn after_wait(ok: bool, timeouts: u32, seen: u64, inputs: &[&mut dyn Awaitable]) -> (u32, u64) {
+    let now_seen = received(inputs);
+    if ok {
+        (0, now_seen)
+    } else if timeouts > 0 && now_seen > seen {
+        (1, now_seen)
+    } else {
+        (timeouts.saturating_add(1), now_seen)
     }
 }
 
@@ -717,8 +745,13 @@ mod tests {
         let (cpu0, wall0) = (thread_cpu_ns(), monotonic_ns());
         let n = 100;
         let mut fresh = 0;
+        let mut last = Vec::new();
         for _ in 0..n {
             let tick = c.next(&mut [&mut input]).expect("next").expect("tick");
+            last.push((tick.k, input.newest().map(|s| s.header.tick), (tick.wake_ns - tick.boundary_ns()) / 1000));
+            if last.len() > 5 {
+                last.remove(0);
+            }
             assert!(tick.wake_ns >= tick.boundary_ns(), "stepped tick {} before its boundary", tick.k);
             if input.get(&tick).is_some_and(|s| s.header.tick == tick.k) {
                 fresh += 1;
@@ -730,7 +763,7 @@ mod tests {
         stop.set();
         producer.join().expect("producer");
         // on a loaded machine a few periods may be late; most must see their tick's sample
-        assert!(fresh >= n * 8 / 10, "{fresh} of {n} cycles saw the sample of their tick");
+        assert!(fresh >= n * 8 / 10, "{fresh} of {n} cycles saw the sample of their tick; last (k, sample tick, µs after the boundary): {last:?}");
         // waiting ≈ 30 % of the wall time: spinning would burn it, blocking costs a few µs a cycle
         assert!(cpu < wall / 10, "follower used {cpu} ns CPU in {wall} ns");
     }

@@ -434,6 +434,11 @@ pub trait Awaitable {
     fn has_events(&self) -> bool {
         false
     }
+    /// Samples received so far while awaited (0 when not awaited or unknown): lets a cycle see
+    /// that a producer it gave up on is alive (only late) rather than gone.
+    fn received_count(&self) -> u64 {
+        0
+    }
     /// Block until the producer notifies (or a notification is pending) or `timeout_ns` has
     /// passed; then the caller polls. Returns `false` without waiting when this input has no
     /// listener (the caller then polls and backs off by itself). Spurious returns are allowed.
@@ -448,22 +453,47 @@ pub trait Awaitable {
 const MIN_BLOCK_NS: u64 = 2_000;
 
 /// Wait on `listener` (see [`Awaitable::wait_event`]).
+///
+/// First collect a pending notification (then the caller polls at once). Otherwise block on the
+/// listener's socket with `ppoll` and a nanosecond timeout (hrtimer): the listener's own
+/// `timed_wait` uses the socket receive timeout, which the kernel rounds up to whole jiffies
+/// (4 ms at HZ = 250) — a wait for a producer that is late or gone would overrun the period by
+/// several ms. When the socket becomes readable the notification is collected. No wake-up is
+/// lost: a notification whose datagram a previous collection already consumed belongs to a
+/// sample the caller's poll after that collection saw.
 #[inline]
 fn wait_listener(listener: &Listener<ipc::Service>, timeout_ns: u64) -> bool {
-    let r = if timeout_ns < MIN_BLOCK_NS {
-        listener.try_wait(|_| {})
-    } else {
-        listener.timed_wait(|_| {}, core::time::Duration::from_nanos(timeout_ns))
-    };
-    match r {
-        Ok(_) => true,
-        // interrupted by a signal (SIGTERM: the stop flag) or a broken socket: return to polling,
-        // but do not spin if it keeps failing
+    use iceoryx2_bb_posix::file_descriptor::FileDescriptorBased;
+    let backoff = || std::thread::sleep(core::time::Duration::from_micros(20));
+    match listener.try_wait(|_| {}) {
+        Ok(n) if n > 0 => return true,
+        Ok(_) => {}
+        // interrupted by a signal (SIGTERM: the stop flag) or a broken socket: back to polling,
+        // without spinning if it keeps failing
         Err(_) => {
-            std::thread::sleep(core::time::Duration::from_micros(20));
-            true
+            backoff();
+            return true;
         }
     }
+    if timeout_ns < MIN_BLOCK_NS {
+        return true;
+    }
+    // SAFETY: the descriptor stays owned by the listener, which outlives this call.
+    let fd = unsafe { listener.file_descriptor().native_handle() };
+    let mut pfd = libc::pollfd { fd, events: libc::POLLIN, revents: 0 };
+    let ts = libc::timespec {
+        tv_sec: (timeout_ns / 1_000_000_000) as libc::time_t,
+        tv_nsec: (timeout_ns % 1_000_000_000) as libc::c_long,
+    };
+    // SAFETY: one valid pollfd, a valid timespec, no signal mask change.
+    let rc = unsafe { libc::ppoll(&mut pfd, 1, &ts, std::ptr::null()) };
+    if rc > 0 {
+        if pfd.revents & (libc::POLLERR | libc::POLLHUP | libc::POLLNVAL) != 0 {
+            backoff();
+        }
+        let _ = listener.try_wait(|_| {});
+    }
+    true
 }
 
 /// A control input: the newest few samples of one topic.
@@ -619,6 +649,10 @@ impl<T: Sample> Awaitable for Input<T> {
         self.awaited && self.listener.is_some()
     }
     #[inline]
+    fn received_count(&self) -> u64 {
+        if self.awaited { self.received } else { 0 }
+    }
+    #[inline]
     fn wait_event(&mut self, timeout_ns: u64) -> Result<bool, IpcError> {
         match &self.listener {
             Some(l) => Ok(wait_listener(l, timeout_ns)),
@@ -719,6 +753,9 @@ impl<T: Sample> Awaitable for MultiInput<T> {
     }
     fn topic(&self) -> &'static str {
         self.topic
+    }
+    fn received_count(&self) -> u64 {
+        if self.awaited_mask != 0 { self.received } else { 0 }
     }
 }
 
