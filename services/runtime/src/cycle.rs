@@ -45,13 +45,14 @@
 //! it. A service steps tick `k` once each awaited input holds a sample of tick ≥ `k − lag`
 //! (lag 0: computed from tick `k`'s sensors; lag 1: feedback of the previous tick), and reads
 //! exactly the newest sample of tick ≤ `k − lag` ([`crate::Input::get`]), so what it computes does
-//! not depend on process speed: same seed ⇒ same samples. Waiting blocks on the listener of the
-//! last unsatisfied input (inputs without events — heartbeats — spin with `sched_yield`, then
-//! back off to short sleeps); after `lockstep_stall_ms` of wall time it proceeds without the
+//! not depend on process speed: same seed ⇒ same samples. Waiting spins with `sched_yield`, then
+//! backs off to short sleeps — lockstep keeps polling: blocking on the events (which it can, with
+//! `HENRE_LOCKSTEP_EVENTS=1` in the services' environment) gives the same samples but made
+//! `henre demo --lockstep` 2.3× slower on the 2-vCPU bench machine (12.8 s vs 5.6 s: a wake-up per
+//! hop costs more than a short spin when the CPUs are free); after `lockstep_stall_ms` of wall
+//! time it proceeds without the
 //! input and counts a stall (a dead peer must not freeze the machine: the watchdog then holds it
-//! safe). `HENRE_LOCKSTEP_POLL=1` in a service's environment makes its lockstep waits poll with
-//! back-off only, as before the event-driven waits (to measure the difference; the samples read
-//! are the same). Stamps are simulated time `k·T`. Before tick 1 the plant waits until every service of the
+//! safe). Stamps are simulated time `k·T`. Before tick 1 the plant waits until every service of the
 //! deployment has sent a heartbeat ([`Cycle::barrier`]); heartbeats have an iceoryx2 history of 1
 //! and waiting services refresh their connections, so start order does not matter.
 //!
@@ -185,8 +186,8 @@ pub struct Cycle {
     /// timed out: more by the next wait means the producer is alive (late), not gone.
     next_seen: u64,
     mid_seen: u64,
-    /// Lockstep: block on events (default) or poll with back-off as before the event-driven waits
-    /// (`HENRE_LOCKSTEP_POLL=1`, for measuring the difference; same samples either way).
+    /// Lockstep: poll with back-off (default) or block on events (`HENRE_LOCKSTEP_EVENTS=1`; same
+    /// samples either way, measured 2.3× slower, see the module docs).
     lockstep_events: bool,
 }
 
@@ -226,7 +227,7 @@ impl Cycle {
             mid_timeouts: 0,
             next_seen: 0,
             mid_seen: 0,
-            lockstep_events: std::env::var_os("HENRE_LOCKSTEP_POLL").is_none_or(|v| v.is_empty() || v == "0"),
+            lockstep_events: std::env::var_os("HENRE_LOCKSTEP_EVENTS").is_some_and(|v| v == "1"),
         })
     }
 
