@@ -299,6 +299,8 @@ pub static COLUMNS: &[Column] = &[
     col!(int "true_soil_contact", Truth, "0/1", "bucket in soil", 0.0, |r| r.truth.soil_contact),
     col!(int "true_object_contact", Truth, "0/1", "bucket touches a buried object", 0.0, |r| r.truth.object_contact),
     col!(int "true_valves_powered", Truth, "0/1", "PVE supply powered in the plant (both relay halves closed)", 0.0, |r| r.truth.valves_powered),
+    col!(int "true_ground_known", Truth, "0/1", "the plant has a ground: true_ground_z_m holds it", 0.0, |r| r.truth.ground_known),
+    col!("true_ground_z_m", Truth, "m", "ground surface under the bucket tip", NAN, |r| r.truth.ground_z_under_tip_m),
 ];
 
 /// The column with this name.

@@ -167,7 +167,8 @@ json_object!(st::SafetyState, "henre.SafetyState" { header, hold, enable_line, r
 json_object!(st::PlantInputs, "henre.PlantInputs" { header, spool_voltage, relief_voltage, pump_speed, enable } skip {});
 json_object!(st::PlantTruth, "henre.PlantTruth" {
     header, joint_position, joint_velocity, bucket_force, object_force_n, bucket_volume_m3,
-    removed_volume_m3, pile_volume_m3, soil_contact, object_contact, valves_powered
+    removed_volume_m3, pile_volume_m3, soil_contact, object_contact, valves_powered, ground_known,
+    ground_z_under_tip_m
 } skip {});
 
 /// One recorded sample, typed.

@@ -14,7 +14,7 @@
 use iceoryx2::prelude::ZeroCopySend;
 
 /// Version of the sample layouts below. A subscriber rejects samples of another version.
-pub const SCHEMA_VERSION: u32 = 1;
+pub const SCHEMA_VERSION: u32 = 2;
 
 /// Nominal control rate of the whole chain.
 pub const CONTROL_RATE_HZ: u32 = 1000;
@@ -707,7 +707,11 @@ pub struct PlantTruth {
     pub object_contact: u32,
     /// 1 while the PVE supply is powered in the plant (both relay halves closed).
     pub valves_powered: u32,
-    pub _reserved: u32,
+    /// 1 when `ground_z_under_tip_m` holds the ground (the environment has a ground surface).
+    pub ground_known: u32,
+    /// Height of the ground surface under the bucket tip (m, the machine's z; what the
+    /// simulator's display shows, §6.3). Meaningful only while `ground_known == 1`.
+    pub ground_z_under_tip_m: f64,
 }
 
 // Compile-time layout pins. A failing assert means the wire format changed: bump SCHEMA_VERSION.
@@ -722,7 +726,7 @@ const _: () = {
     assert!(size_of::<Heartbeat>() == 40 + 8 + 24);
     assert!(size_of::<SafetyState>() == 40 + 16 + 8);
     assert!(size_of::<PlantInputs>() == 40 + 32 + 16 + 8);
-    assert!(size_of::<PlantTruth>() == 40 + 64 + 24 + 32 + 16);
+    assert!(size_of::<PlantTruth>() == 40 + 64 + 24 + 32 + 16 + 8);
     assert!(align_of::<SensorFrame>() == 8 && align_of::<ValveCommand>() == 8);
 };
 

@@ -157,6 +157,10 @@ impl Environment for henre_soil::Soil {
         truth.pile_volume_m3 = self.pile_m3();
         truth.soil_contact = u32::from(last.in_soil);
         truth.object_contact = u32::from(last.object_contact());
+        if let Some(ground_z) = self.ground_under_last_tip_m() {
+            truth.ground_known = 1;
+            truth.ground_z_under_tip_m = ground_z;
+        }
     }
 }
 

@@ -78,6 +78,13 @@ fn one_dig_cycle_on_both_levels_loads_the_arm_and_balances_the_volume() {
         let (_, air_rows) = run(spec, &mut air(), t_cycle, &format!("{level}-air"));
         assert_eq!(s.cycles, 1, "{level}");
         assert_eq!(s.ik_failures, 0, "{level}");
+        // the truth carries the ground under the tip (what the simulator's display shows): known
+        // on every tick, never above the untouched surface, and lowered by the cut somewhere
+        let surface = SoilConfig::default().ground.surface_z_m;
+        assert!(rows[1..].iter().all(|r| r.truth.ground_known == 1), "{level}");
+        assert!(rows[1..].iter().all(|r| r.truth.ground_z_under_tip_m <= surface + 1e-9), "{level}");
+        assert!(rows.iter().any(|r| r.truth.ground_z_under_tip_m < surface - 0.05), "{level}: no cut seen");
+        assert!(air_rows[1..].iter().all(|r| r.truth.ground_known == 1), "{level}: the trench is elsewhere, the ground is still there");
         assert_eq!(s.input_faults, 0, "{level}");
         assert!(s.removed_m3 > 0.03, "{level}: removed {}", s.removed_m3);
         assert!(s.bucket_m3 < 1e-6 && (s.pile_m3 - s.removed_m3).abs() < 1e-9, "{level}: dumped: {s:?}");

@@ -315,4 +315,9 @@ impl Soil {
     pub fn last(&self) -> &SoilWrench {
         &self.last
     }
+
+    /// Height of the surface under the tip of the last step (m); `None` before the first step.
+    pub fn ground_under_last_tip_m(&self) -> Option<f64> {
+        self.prev_rz.map(|[r, _]| self.profile.surface_at(r))
+    }
 }

@@ -286,7 +286,7 @@ pub const DEFAULT_BUCKET_CAPACITY_M3: f64 = 0.07;
 
 /// What the simulated operator sees on the simulator's display (§6.3) from the plant's ground
 /// truth: the bucket pose of the control point (forward kinematics of the true joints) and the
-/// scene (bucket fill = volume / capacity; the ground under the tip is not in the truth sample).
+/// scene (bucket fill = volume / capacity, the ground under the tip when the plant has one).
 /// `None` if the truth is not finite.
 pub fn seen_from_truth(
     machine: &henre_machine::Machine,
@@ -300,8 +300,10 @@ pub fn seen_from_truth(
     let point = if distal { henre_machine::ControlPoint::Distal } else { henre_machine::ControlPoint::Proximal };
     let p = machine.forward(&truth.joint_position, point);
     let fill = truth.bucket_volume_m3 / bucket_capacity_m3;
+    let ground_z_m =
+        if truth.ground_known == 1 && truth.ground_z_under_tip_m.is_finite() { truth.ground_z_under_tip_m } else { f64::NAN };
     let scene =
-        crate::operator::Scene { bucket_fill: if fill.is_finite() { fill } else { f64::NAN }, ground_z_m: f64::NAN };
+        crate::operator::Scene { bucket_fill: if fill.is_finite() { fill } else { f64::NAN }, ground_z_m };
     Some(([p.theta, p.r, p.z, p.phi], scene))
 }
 
@@ -518,6 +520,9 @@ mod tests {
             "{pose:?}"
         );
         assert!((scene.bucket_fill - 0.5).abs() < 1e-12);
+        assert!(scene.ground_z_m.is_nan(), "no ground in the truth: none seen");
+        let grounded = henre_shared_types::PlantTruth { ground_known: 1, ground_z_under_tip_m: -0.3, ..truth };
+        assert_eq!(seen_from_truth(&m, &grounded, false, 0.07).unwrap().1.ground_z_m, -0.3);
         let (tip, _) = seen_from_truth(&m, &truth, true, 0.07).unwrap();
         assert!((tip[1] - pose[1]).abs() > 0.1, "the tip is not the wrist");
         let bad = henre_shared_types::PlantTruth { joint_position: [f64::NAN; 4], ..Default::default() };
