@@ -115,6 +115,9 @@ impl<'a> Panel<'a> {
     }
 }
 
+/// A line series with more points than this is drawn one pixel wide (see `draw_panel`).
+const DENSE_POINTS: usize = 1500;
+
 fn backend_err(path: &Path, e: impl std::fmt::Display) -> PlotError {
     PlotError::Backend { path: path.display().to_string(), message: e.to_string() }
 }
@@ -204,9 +207,12 @@ fn draw_panel(
                     .zip(s.y.iter())
                     .filter(|(x, y)| x.is_finite() && y.is_finite() && (panel.x_scale == Scale::Linear || **x > 0.0))
                     .map(|(x, y)| (*x, *y));
+                // plotters joins wide polylines with mitres, and a dense series that turns back on
+                // itself within a pixel grows mitre spikes far outside the panel: one pixel wide then
+                let width = if s.x.len() > DENSE_POINTS { 1 } else { 2 };
                 let anno = match s.style {
                     Style::Line => chart
-                        .draw_series(LineSeries::new(pts, color.stroke_width(2)))
+                        .draw_series(LineSeries::new(pts, color.stroke_width(width)))
                         .map_err(|e| backend_err(path, e))?,
                     Style::Dashed => chart
                         .draw_series(DashedLineSeries::new(pts, 6, 4, color.stroke_width(1)))
