@@ -22,7 +22,7 @@
 
 use henre_closed_loop::{ClosedLoop, LoopConfig, LoopError, SourceCommand};
 use henre_haptic::operator::{DigPhase, Scene};
-use henre_haptic::{HapticConfig, HapticDevice, HapticInterface, OperatorConfig, SimulatedOperator};
+use henre_haptic::{HapticConfig, HapticDevice, HapticInterface, SimulatedOperator};
 use henre_machine::{ControlPoint, Machine};
 use henre_planner::{CouplingTarget, PlannerConfig};
 use henre_plot::{Panel, Series, panels_png};
@@ -114,15 +114,7 @@ pub fn run_trial(machine: &Machine, cfg: &TrialConfig) -> Result<(TrialMetrics, 
     let hc = HapticConfig::default();
     let mut iface = HapticInterface::new(&hc).map_err(|e| DigError::Config(e.to_string()))?;
     iface.set_controller(cfg.controller);
-    let mut ocfg = OperatorConfig {
-        seed: cfg.seed,
-        skill: cfg.skill,
-        aggressiveness: cfg.aggressiveness,
-        stop_on_detection: false,
-        ..OperatorConfig::default()
-    };
-    ocfg.task.cycles = cfg.cycles;
-    ocfg.task.ground_z_m = soil_cfg.ground.surface_z_m;
+    let ocfg = crate::dig_processes::operator_config(cfg, &soil_cfg);
     let mut op = SimulatedOperator::new(&ocfg, &hc.mapping).map_err(|e| DigError::Config(e.to_string()))?;
     let capacity = soil.capacity_m3();
     let steps = (cfg.max_duration_s / henre_closed_loop::chain::PERIOD_S).round() as u64;

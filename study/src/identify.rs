@@ -17,16 +17,16 @@ use std::time::Instant;
 use henre_closed_loop::{ClosedLoop, LoopConfig, LoopError, SourceCommand};
 use henre_force::{
     ArmJoint, ForceError, ForceParams, FrictionParams, IdentPlan, IdentPlanConfig, IdentTick, Identification,
-    LlsMethod, LoadCell, ParameterRow, SegmentConfig, Window, identify, mse_per_dof, parameter_table, samples_from_windows,
-    segment_windows,
+    LlsMethod, LoadCell, ParameterRow, SegmentConfig, Window, identify, mse_per_dof, parameter_table,
+    samples_from_windows, segment_windows,
 };
 use henre_machine::{ControlPoint, CylinderId, Machine};
 use henre_planner::PlannerConfig;
+use henre_runlog::csv::{CsvLogWriter, LogRecord, RunLog};
 use henre_shared_types::{HapticCommand, MotionMode, SampleHeader, ServiceId, haptic_flags};
 use henre_sim_plant::dig::{DigParams, DigScript, start_actuators};
 use henre_sim_plant::soil::{Soil, SoilConfig};
 use henre_sim_plant::{EffectId, Effects, NoEnvironment, PlantConfig};
-use henre_runlog::csv::{CsvLogWriter, LogRecord, RunLog};
 use serde::Serialize;
 
 /// Errors of the identification study.
@@ -196,7 +196,17 @@ pub fn fit_ticks(
 /// The identification channels of a CSV run log (docs/runlog.md): time, positions, pressures.
 pub fn ticks_from_log(log: &RunLog) -> Result<Vec<IdentTick>, IdentifyError> {
     log.require(&[
-        "time_s", "theta1_rad", "y2_m", "y3_m", "y4_m", "p_c2_pa", "p_c3_pa", "p_c4_pa", "p_r2_pa", "p_r3_pa", "p_r4_pa",
+        "time_s",
+        "theta1_rad",
+        "y2_m",
+        "y3_m",
+        "y4_m",
+        "p_c2_pa",
+        "p_c3_pa",
+        "p_c4_pa",
+        "p_r2_pa",
+        "p_r3_pa",
+        "p_r4_pa",
     ])
     .map_err(|e| IdentifyError::Log(e.to_string()))?;
     Ok(log

@@ -9,7 +9,7 @@
 //! | [`trench_metrics`] | the per-tick metrics of one trench, shared by the in-process trial and `henre dig` through the processes | Tables 7.4–7.6 |
 //! | [`dig_processes`] | one trench through the multi-process system (lockstep): deployment, launch, metrics from the recording | §7.3 |
 
-pub mod identify;
 pub mod dig;
-pub mod trench_metrics;
 pub mod dig_processes;
+pub mod identify;
+pub mod trench_metrics;

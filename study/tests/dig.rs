@@ -34,7 +34,12 @@ fn one_pass_per_controller_is_seeded_and_shaping_yields() {
     }
     // shaping acted in the soil with "half", never with "off", and the digging force is lower
     assert!(half.beta_rz_mean_in_soil < 0.9 && off.beta_rz_mean_in_soil == 1.0, "{half:?} {off:?}");
-    assert!(half.digging_peak_mean_n < off.digging_peak_mean_n, "{} vs {}", half.digging_peak_mean_n, off.digging_peak_mean_n);
+    assert!(
+        half.digging_peak_mean_n < off.digging_peak_mean_n,
+        "{} vs {}",
+        half.digging_peak_mean_n,
+        off.digging_peak_mean_n
+    );
 }
 
 /// Tables 7.4–7.6 ordering over twenty seeds (≈ 1.5–5 min): largest object peak, all object

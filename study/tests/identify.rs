@@ -41,7 +41,12 @@ fn identification_recovers_the_plants_gravity_and_friction() {
     }
     // the fit explains the data at least as well as the truth (what is left is noise/dynamics)
     for i in 0..3 {
-        assert!(t.mse_concurrent_n2[i] <= t.mse_truth_n2.unwrap()[i] * 1.01, "{:?} {:?}", t.mse_concurrent_n2, t.mse_truth_n2);
+        assert!(
+            t.mse_concurrent_n2[i] <= t.mse_truth_n2.unwrap()[i] * 1.01,
+            "{:?} {:?}",
+            t.mse_concurrent_n2,
+            t.mse_truth_n2
+        );
     }
 }
 

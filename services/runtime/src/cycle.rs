@@ -730,7 +730,8 @@ mod tests {
             let mut k = monotonic_ns() / 1_000_000 + 1;
             while !stop2.is_set() {
                 sleep_until_ns(k * 1_000_000 + 300_000);
-                out.publish(&mut SensorFrame::default(), &Tick::realtime(k, 1_000_000, monotonic_ns()), 0).expect("send");
+                out.publish(&mut SensorFrame::default(), &Tick::realtime(k, 1_000_000, monotonic_ns()), 0)
+                    .expect("send");
                 k = (monotonic_ns() / 1_000_000).max(k) + 1;
             }
         });
@@ -764,7 +765,10 @@ mod tests {
         stop.set();
         producer.join().expect("producer");
         // on a loaded machine a few periods may be late; most must see their tick's sample
-        assert!(fresh >= n * 8 / 10, "{fresh} of {n} cycles saw the sample of their tick; last (k, sample tick, µs after the boundary): {last:?}");
+        assert!(
+            fresh >= n * 8 / 10,
+            "{fresh} of {n} cycles saw the sample of their tick; last (k, sample tick, µs after the boundary): {last:?}"
+        );
         // waiting ≈ 30 % of the wall time: spinning would burn it, blocking costs a few µs a cycle
         assert!(cpu < wall / 10, "follower used {cpu} ns CPU in {wall} ns");
     }

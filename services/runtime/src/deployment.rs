@@ -346,7 +346,8 @@ impl DeploymentFile {
     /// Set one key of a service section (created if absent), e.g. the launcher's `--plant hifi`.
     /// The section is validated when the service reads it.
     pub fn set_field(&mut self, service: ServiceId, key: &str, value: toml::Value) {
-        let entry = self.sections.entry(service.name().to_string()).or_insert_with(|| toml::Value::Table(toml::Table::new()));
+        let entry =
+            self.sections.entry(service.name().to_string()).or_insert_with(|| toml::Value::Table(toml::Table::new()));
         if let toml::Value::Table(t) = entry {
             t.insert(key.to_string(), value);
         }

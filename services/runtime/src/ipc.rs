@@ -85,6 +85,26 @@ pub enum IpcError {
 
 type EventFactory = iceoryx2::service::port_factory::event::PortFactory<ipc::Service>;
 
+/// Open (or create) an iceoryx2 service: one being created by a peer at the same moment can
+/// report "in flux", so retry for up to 0.5 s.
+fn open_retrying<S, E: Debug>(
+    what: &'static str,
+    name: &str,
+    mut open: impl FnMut() -> Result<S, E>,
+) -> Result<S, IpcError> {
+    let mut last = None;
+    for _ in 0..50 {
+        match open() {
+            Ok(s) => return Ok(s),
+            Err(e) => {
+                last = Some(e);
+                std::thread::sleep(std::time::Duration::from_millis(10));
+            }
+        }
+    }
+    Err(setup_err(what, name, last))
+}
+
 fn setup_err(what: &'static str, name: &str, e: impl Debug) -> IpcError {
     IpcError::Setup { what, name: name.to_string(), message: format!("{e:?}") }
 }
@@ -187,11 +207,8 @@ impl Ipc {
     ) -> Result<iceoryx2::service::port_factory::publish_subscribe::PortFactory<ipc::Service, T, ()>, IpcError> {
         let name = ServiceName::new(topic).map_err(|e| setup_err("service name", topic, e))?;
         let l = self.limits;
-        // A service being created by a peer at the same moment can report "in flux": retry.
-        let mut last = None;
-        for _ in 0..50 {
-            match self
-                .node
+        open_retrying("open service", topic, || {
+            self.node
                 .service_builder(&name)
                 .publish_subscribe::<T>()
                 .max_publishers(l.max_publishers)
@@ -201,15 +218,7 @@ impl Ipc {
                 .history_size(l.history)
                 .enable_safe_overflow(true)
                 .open_or_create()
-            {
-                Ok(s) => return Ok(s),
-                Err(e) => {
-                    last = Some(e);
-                    std::thread::sleep(std::time::Duration::from_millis(10));
-                }
-            }
-        }
-        Err(setup_err("open service", topic, last))
+        })
     }
 
     /// The event service of `topic` (see the module docs), with the [`PortLimits`].
@@ -217,25 +226,15 @@ impl Ipc {
         let ev_name = event_service_name(topic);
         let name = ServiceName::new(&ev_name).map_err(|e| setup_err("service name", &ev_name, e))?;
         let l = self.limits;
-        let mut last = None;
-        for _ in 0..50 {
-            match self
-                .node
+        open_retrying("open event service", &ev_name, || {
+            self.node
                 .service_builder(&name)
                 .event()
                 .max_notifiers(l.max_notifiers)
                 .max_listeners(l.max_listeners)
                 .max_nodes(l.max_nodes)
                 .open_or_create()
-            {
-                Ok(s) => return Ok(s),
-                Err(e) => {
-                    last = Some(e);
-                    std::thread::sleep(std::time::Duration::from_millis(10));
-                }
-            }
-        }
-        Err(setup_err("open event service", &ev_name, last))
+        })
     }
 
     /// A control input on `topic` with the given lockstep lag (see [`Input`]).

@@ -47,12 +47,12 @@ pub use cycle::{Cycle, CycleTiming, StopFlag, Tick};
 pub use deployment::{
     ClockMode, ConfigError, Deployment, DeploymentFile, Section, Timing, check_range, service_from_name,
 };
+/// The sample types, for crates that reach them through the runtime.
+pub use henre_shared_types as shared_types;
 pub use ipc::{Awaitable, Input, Ipc, IpcError, MultiInput, Output, Sample, ScopedPrefix, Tap};
 pub use telemetry::{Counter, Telemetry};
 /// The TOML crate the deployment file uses (for tools that edit sections).
 pub use toml;
-/// The sample types, for crates that reach them through the runtime.
-pub use henre_shared_types as shared_types;
 
 use henre_shared_types::ServiceId;
 
@@ -83,7 +83,10 @@ pub fn is_config_error(e: &(dyn std::error::Error + 'static)) -> bool {
     is_config_error_with(e, |_| false)
 }
 
-fn is_config_error_with(e: &(dyn std::error::Error + 'static), extra: impl Fn(&(dyn std::error::Error + 'static)) -> bool) -> bool {
+fn is_config_error_with(
+    e: &(dyn std::error::Error + 'static),
+    extra: impl Fn(&(dyn std::error::Error + 'static)) -> bool,
+) -> bool {
     let mut cur = Some(e);
     while let Some(err) = cur {
         if err.is::<ConfigError>()
@@ -371,7 +374,10 @@ mod tests {
         assert_eq!(exit_status::<RuntimeError>(Ok(())), std::process::ExitCode::SUCCESS);
         let wrapped: Boxed = Box::new(Wrap(ConfigError::invalid("a", 1, "b")));
         assert_eq!(exit_status(Err(wrapped)), std::process::ExitCode::from(EXIT_CONFIG));
-        assert_eq!(exit_status(Err(RuntimeError::Config(ConfigError::invalid("a", 1, "b")))), std::process::ExitCode::from(EXIT_CONFIG));
+        assert_eq!(
+            exit_status(Err(RuntimeError::Config(ConfigError::invalid("a", 1, "b")))),
+            std::process::ExitCode::from(EXIT_CONFIG)
+        );
         assert_eq!(exit_status(Err(ipc)), std::process::ExitCode::from(1));
         // what the service mains return: a ConfigError raised with `?`, with or without context
         let direct: anyhow::Result<()> = Err(ConfigError::invalid("a", 1, "b").into());

@@ -12,7 +12,8 @@ fn deploy(name: &str) -> PathBuf {
 #[test]
 fn cab_deployment_parses_and_its_iceoryx2_config_loads() {
     let file = DeploymentFile::load(&deploy("cab.toml")).expect("deploy/cab.toml is valid");
-    let cfg = file.deployment.iceoryx2_config.as_ref().map(|p| file.resolve(p)).expect("cab.toml names an iceoryx2 config");
+    let cfg =
+        file.deployment.iceoryx2_config.as_ref().map(|p| file.resolve(p)).expect("cab.toml names an iceoryx2 config");
     assert!(cfg.is_file(), "{} exists", cfg.display());
     let prefix = ScopedPrefix::new("deploy_cfg");
     let ipc = Ipc::new(prefix.as_str(), "cfg-check", Some(&cfg)).expect("node from deploy/iceoryx2.toml");
