@@ -41,7 +41,11 @@ fn a_bad_config_section_exits_78_names_the_key_and_is_not_restarted() -> anyhow:
     assert_eq!(h.restarts(ServiceId::Supervisor), 0);
     let state = h.system.launcher.states().into_iter().find(|(n, ..)| n == ServiceId::Supervisor.name());
     assert!(matches!(state, Some((_, ProcState::Exited { .. }, 0))), "{state:?}");
-    let starts = h.events.iter().filter(|e| matches!(e, Event::Restarted { name, .. } if name == ServiceId::Supervisor.name())).count();
+    let starts = h
+        .events
+        .iter()
+        .filter(|e| matches!(e, Event::Restarted { name, .. } if name == ServiceId::Supervisor.name()))
+        .count();
     assert_eq!(starts, 0);
 
     // the error names the section and the key
@@ -56,5 +60,50 @@ fn a_bad_config_section_exits_78_names_the_key_and_is_not_restarted() -> anyhow:
         assert_eq!(h.restarts(s), 0, "{} restarted", s.name());
     }
     assert!(h.probe.log.last_safety().is_some_and(|s| s.hold == 1), "the watchdog must hold without the supervisor");
+    Ok(())
+}
+
+/// Errors a service finds itself — an unknown option, a scenario its section cannot validate, a
+/// machine or soil file that does not load — exit 78 too and name what was wrong; relative paths
+/// in a service section resolve against the deployment file's directory, also when the service
+/// runs in another working directory.
+#[test]
+fn service_found_errors_exit_78_and_relative_paths_resolve_against_the_deployment() -> anyhow::Result<()> {
+    let prefix = henre_runtime::ScopedPrefix::new("svccfg");
+    let dir = std::env::temp_dir().join(prefix.as_str());
+    std::fs::create_dir_all(&dir)?;
+    // a soil file next to the deployment with a key the soil does not have: the error names the
+    // key, so the service found the file in the deployment's directory (not in its cwd or `/`)
+    std::fs::write(dir.join("my-soil.toml"), "no_such_soil_key = 1\n")?;
+    let machine = "machine = \"missing-machine.toml\"\n";
+    let cases: [(&str, &[&str], &str, &[&str]); 6] = [
+        ("henre-sim-plant", &["--bogus"], "", &["unknown option", "--bogus"]),
+        ("henre-sim-plant", &[], "[sim-plant]\nscenario = \"moon\"\n", &["scenario", "moon"]),
+        ("henre-sim-plant", &[], "[sim-plant]\nscenario = \"my-soil.toml\"\n", &["my-soil.toml", "no_such_soil_key"]),
+        ("henre-supervisor", &["--fast"], "", &["unknown option", "--fast"]),
+        ("henre-planner", &[], machine, &["machine file", "missing-machine.toml"]),
+        ("henre-recorder", &["--out"], "", &["--out needs a file"]),
+    ];
+    let p = dir.join("deployment.toml");
+    for (exe, args, extra, needles) in cases {
+        // `extra` goes right after the [deployment] keys (the machine line belongs there)
+        let text = format!(
+            "[deployment]\nprefix = \"{}\"\nclock = \"lockstep\"\nservices = [\"sim-plant\"]\n{extra}",
+            prefix.as_str()
+        );
+        std::fs::write(&p, text)?;
+        let out = std::process::Command::new(henre_launcher::find_executable(exe)?)
+            .arg("--deployment")
+            .arg(&p)
+            .args(args)
+            .current_dir(std::env::temp_dir())
+            .output()?;
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(78), "{exe} {args:?} with {extra:?}: {:?}\n{stderr}", out.status);
+        for n in needles {
+            assert!(stderr.contains(n), "{exe} {args:?}: the error must name {n:?}:\n{stderr}");
+        }
+    }
+    std::fs::remove_dir_all(&dir)?;
     Ok(())
 }

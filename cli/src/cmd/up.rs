@@ -106,7 +106,7 @@ pub fn prepare(args: &UpArgs) -> anyhow::Result<(DeploymentFile, RunOptions)> {
         file.set_field(ServiceId::SimPlant, "ticks", Value::Integer(i64::try_from(t).context("--ticks too large")?));
     }
     // re-validate the edited file (prefix, services)
-    let file = DeploymentFile::parse(&file.to_toml()?, file.origin(), std::path::Path::new("/"))?;
+    let file = DeploymentFile::parse(&file.to_toml()?, file.origin(), file.dir())?;
     let mut programs = Vec::new();
     for p in &args.programs {
         let (svc, prog) = p.split_once('=').with_context(|| format!("--program {p:?}: expected SERVICE=PROGRAM"))?;

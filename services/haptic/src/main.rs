@@ -21,7 +21,7 @@ use henre_haptic::service::{Backend, ServiceOptions};
 use henre_haptic::service::{DEFAULT_BUCKET_CAPACITY_M3, seen_from_truth};
 use henre_haptic::{HapticConfig, HapticDevice, HapticInterface};
 use henre_machine::Machine;
-use henre_runtime::Runtime;
+use henre_runtime::{Runtime, config_error};
 use henre_shared_types::{HapticCommand, HapticFeedback, PlantTruth, SensorFrame, ServiceId, ServiceState, topic};
 
 /// Exit code for "cannot start: configuration" (sysexits EX_CONFIG).
@@ -53,7 +53,7 @@ fn run() -> anyhow::Result<()> {
     // the launcher and systemd do not restart the process in a loop
     let opts = ServiceOptions::parse(&args, &cfg).unwrap_or_else(|e| config_exit(&e));
     let mut backend = Backend::open(&opts.device, &opts.config).unwrap_or_else(|e| config_exit(&e));
-    let mut iface = HapticInterface::new(&opts.config).context("building the haptic interface")?;
+    let mut iface = HapticInterface::new(&opts.config).map_err(|e| config_error("[haptic]", e))?;
     let ls = rt.is_lockstep();
     let ipc = &rt.ipc;
     let mut clock = ipc.input::<SensorFrame>(topic::SENSOR_FRAME, 0)?.trigger_if(ls);
@@ -64,10 +64,8 @@ fn run() -> anyhow::Result<()> {
     let sim = rt.file.services().contains(&ServiceId::SimPlant);
     let watch_truth = sim && backend.operator_mut().is_some();
     let mut truth = ipc.input::<PlantTruth>(topic::PLANT_TRUTH, 1)?.awaited_if(ls && watch_truth);
-    let machine = match rt.file.machine_path() {
-        Some(p) => Machine::from_file(&p).with_context(|| format!("machine file {}", p.display()))?,
-        None => Machine::jd47(),
-    };
+    let machine =
+        Machine::from_file_or_jd47(rt.file.machine_path().as_deref()).map_err(|e| config_error("machine file", e))?;
     let distal = opts.config.control_point == henre_haptic::PointName::Tip;
     let invalid = rt.telemetry.counter("invalid_samples");
     let invalid_fb = rt.telemetry.counter("invalid_feedback");

@@ -31,10 +31,9 @@
 //! publishes a cylinder command that holds the measured pose (`CylinderMode::Position`,
 //! y_d = the sensor frame's positions, v_d = 0).
 
-use anyhow::Context;
 use henre_machine::Machine;
 use henre_planner::{Planner, PlannerConfig};
-use henre_runtime::Runtime;
+use henre_runtime::{Runtime, config_error, usage_error};
 use henre_shared_types::{
     CylinderCommand, CylinderMode, HapticCommand, HapticFeedback, SafetyState, SensorFrame, ServiceId, ServiceState,
     sensor_bits, topic,
@@ -78,20 +77,26 @@ fn run() -> anyhow::Result<()> {
                     Some("planner") => Stage::Planner,
                     Some("pass-through") => Stage::PassThrough,
                     other => {
-                        anyhow::bail!("henre-planner: --stage {other:?}: expected \"planner\" or \"pass-through\"")
+                        return Err(usage_error(format!(
+                            "henre-planner: --stage {other:?}: expected \"planner\" or \"pass-through\""
+                        ))
+                        .into());
                     }
                 }
             }
-            other => anyhow::bail!("henre-planner: unknown option {other:?} (known: --stage planner|pass-through)"),
+            other => {
+                return Err(usage_error(format!(
+                    "henre-planner: unknown option {other:?} (known: --stage planner|pass-through)"
+                ))
+                .into());
+            }
         }
     }
     let cfg: PlannerConfig = rt.file.section_as(ServiceId::Planner)?;
     cfg.validate().map_err(|e| rt.file.section_error(ServiceId::Planner, e))?;
-    let machine = match rt.file.machine_path() {
-        Some(p) => Machine::from_file(&p).with_context(|| format!("machine file {}", p.display()))?,
-        None => Machine::jd47(),
-    };
-    let mut planner = Planner::new(&cfg, &machine).context("building the planner")?;
+    let machine =
+        Machine::from_file_or_jd47(rt.file.machine_path().as_deref()).map_err(|e| config_error("machine file", e))?;
+    let mut planner = Planner::new(&cfg, &machine).map_err(|e| config_error("[planner] with the machine file", e))?;
     let ls = rt.is_lockstep();
     let ipc = &rt.ipc;
     let mut sensors = ipc.input::<SensorFrame>(topic::SENSOR_FRAME, 0)?.awaited().trigger_if(ls);

@@ -10,7 +10,7 @@ use std::path::PathBuf;
 use anyhow::Context;
 use henre_recorder::{Recorder, RecorderConfig};
 use henre_runlog::mcap::{LogWriter, Recorded};
-use henre_runtime::{Runtime, Tap};
+use henre_runtime::{Runtime, Tap, usage_error};
 use henre_shared_types::{
     CylinderCommand, HapticCommand, HapticFeedback, Heartbeat, PlantInputs, PlantTruth, SafetyState, SensorFrame,
     ServiceId, ServiceState, ValveCommand, topic,
@@ -62,18 +62,26 @@ fn run() -> anyhow::Result<()> {
     let mut it = rt.args.iter();
     while let Some(a) = it.next() {
         match a.as_str() {
-            "--out" => out = Some(PathBuf::from(it.next().context("--out needs a file")?)),
+            "--out" => {
+                out = Some(PathBuf::from(it.next().ok_or_else(|| usage_error("henre-recorder: --out needs a file"))?))
+            }
             "--out-dir" => {
                 // one file per start, so a restarted recorder never overwrites a recording
-                let dir = PathBuf::from(it.next().context("--out-dir needs a directory")?);
+                let dir =
+                    PathBuf::from(it.next().ok_or_else(|| usage_error("henre-recorder: --out-dir needs a directory"))?);
                 let secs =
                     std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0, |d| d.as_secs());
                 out = Some(dir.join(format!("henre-{secs}-{}.mcap", std::process::id())));
             }
-            other => anyhow::bail!("henre-recorder: unknown option {other:?} (known: --out FILE.mcap, --out-dir DIR)"),
+            other => {
+                return Err(usage_error(format!(
+                    "henre-recorder: unknown option {other:?} (known: --out FILE.mcap, --out-dir DIR)"
+                ))
+                .into());
+            }
         }
     }
-    let out = out.context("henre-recorder: pass --out FILE.mcap or --out-dir DIR")?;
+    let out = out.ok_or_else(|| usage_error("henre-recorder: pass --out FILE.mcap or --out-dir DIR"))?;
     let cfg: RecorderConfig = rt.section()?;
     let ls = rt.is_lockstep();
     let wd: WatchdogConfig = rt.file.section(ServiceId::Watchdog)?;

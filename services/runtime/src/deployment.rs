@@ -139,6 +139,12 @@ pub struct Deployment {
     /// The machine file (geometry, hydraulics, limits), relative to the deployment file.
     #[serde(default)]
     pub machine: Option<PathBuf>,
+    /// The directory every relative path in the file (here and in the service sections, e.g.
+    /// `[sim-plant] scenario = "soil.toml"`) resolves against; relative to the file's own
+    /// directory; default: that directory. An effective deployment written elsewhere (the
+    /// launcher's run directory) carries the original one, so its paths still point where they did.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub base_dir: Option<PathBuf>,
 }
 
 fn default_name() -> String {
@@ -210,12 +216,17 @@ impl DeploymentFile {
     pub fn load(path: &Path) -> Result<Self, ConfigError> {
         let text =
             std::fs::read_to_string(path).map_err(|source| ConfigError::Read { path: path.to_path_buf(), source })?;
-        let dir = path.parent().map(Path::to_path_buf).unwrap_or_default();
+        let dir = match path.parent() {
+            Some(d) if !d.as_os_str().is_empty() => d.to_path_buf(),
+            _ => PathBuf::from("."),
+        };
+        // absolute, so that a copy written elsewhere (`to_toml`) still resolves to the same files
+        let dir = std::fs::canonicalize(&dir).unwrap_or(dir);
         Self::parse(&text, &path.display().to_string(), &dir)
     }
 
     /// Parse and validate deployment text; `origin` names it in errors, `dir` resolves relative
-    /// paths in it.
+    /// paths in it (and a relative `[deployment] base_dir`).
     pub fn parse(text: &str, origin: &str, dir: &Path) -> Result<Self, ConfigError> {
         let mut table: toml::Table = toml::from_str(text)
             .map_err(|e| ConfigError::Parse { origin: origin.to_string(), message: e.to_string() })?;
@@ -238,12 +249,17 @@ impl DeploymentFile {
         let head: Head = head
             .try_into()
             .map_err(|e: toml::de::Error| ConfigError::Parse { origin: origin.to_string(), message: e.to_string() })?;
+        let base = match &head.deployment.base_dir {
+            Some(b) if b.is_absolute() => b.clone(),
+            Some(b) => dir.join(b),
+            None => dir.to_path_buf(),
+        };
         let file = DeploymentFile {
             deployment: head.deployment,
             timing: head.timing,
             sections: table,
             origin: origin.to_string(),
-            dir: dir.to_path_buf(),
+            dir: base,
         };
         file.validate().map_err(|e| e.with_origin(origin))?;
         Ok(file)
@@ -377,6 +393,11 @@ impl DeploymentFile {
         if p.is_absolute() { p.to_path_buf() } else { self.dir.join(p) }
     }
 
+    /// The directory relative paths in the file resolve against (the file's own directory).
+    pub fn dir(&self) -> &Path {
+        &self.dir
+    }
+
     /// Where the file came from (for messages).
     pub fn origin(&self) -> &str {
         &self.origin
@@ -393,6 +414,7 @@ impl DeploymentFile {
         if let Some(c) = &self.deployment.iceoryx2_config {
             dep.insert("iceoryx2_config".into(), toml::Value::String(self.resolve(c).display().to_string()));
         }
+        dep.insert("base_dir".into(), toml::Value::String(self.dir.display().to_string()));
         t.insert("deployment".into(), toml::Value::Table(dep));
         if !self.timing.is_empty() {
             t.insert("timing".into(), toml::Value::try_from(&self.timing).map_err(enc)?);
@@ -498,11 +520,32 @@ stale_cycles = 4
     }
 
     #[test]
+    fn a_copy_written_elsewhere_resolves_relative_paths_where_the_original_did() {
+        let text = format!("{GOOD}\n[sim-plant]\nscenario = \"soil.toml\"\n");
+        let f = DeploymentFile::parse(&text, "t", Path::new("/etc/henre")).expect("valid");
+        assert_eq!(f.resolve(Path::new("soil.toml")), Path::new("/etc/henre/soil.toml"));
+        // the launcher writes the effective deployment into a run directory and the services
+        // load it from there (here: parsed with a different directory)
+        let copy =
+            DeploymentFile::parse(&f.to_toml().expect("serialises"), "copy", Path::new("/run/x")).expect("re-parses");
+        assert_eq!(copy.resolve(Path::new("soil.toml")), Path::new("/etc/henre/soil.toml"));
+        assert_eq!(copy.dir(), f.dir());
+        // a relative base_dir is relative to the file's directory; absolute paths stay as they are
+        let rel = GOOD.replace("prefix = ", "base_dir = \"../share\"\nprefix = ");
+        let r = DeploymentFile::parse(&rel, "t", Path::new("/etc/henre")).expect("valid");
+        assert_eq!(r.resolve(Path::new("a.toml")), Path::new("/etc/henre/../share/a.toml"));
+        assert_eq!(r.resolve(Path::new("/abs/a.toml")), Path::new("/abs/a.toml"));
+    }
+
+    #[test]
     fn round_trips_through_toml() {
         let f = DeploymentFile::parse(GOOD, "t", Path::new("/x")).expect("valid");
         let text = f.to_toml().expect("serialises");
         let g = DeploymentFile::parse(&text, "t2", Path::new("/x")).expect("re-parses");
-        assert_eq!(f.deployment, g.deployment);
+        assert_eq!(g.deployment.base_dir.as_deref(), Some(Path::new("/x")), "the copy records its base");
+        let mut g_dep = g.deployment.clone();
+        g_dep.base_dir = None;
+        assert_eq!(f.deployment, g_dep);
         assert_eq!(f.timing, g.timing);
         assert_eq!(f.raw_section(ServiceId::ValveIo), g.raw_section(ServiceId::ValveIo));
     }

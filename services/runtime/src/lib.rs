@@ -71,6 +71,17 @@ pub enum RuntimeError {
     Signals(std::io::Error),
 }
 
+/// A configuration error a service finds itself (a file its section names that does not load,
+/// a value only the service can check): exits [`EXIT_CONFIG`] like the runtime's own.
+pub fn config_error(origin: impl Into<String>, message: impl std::fmt::Display) -> RuntimeError {
+    RuntimeError::Config(ConfigError::Parse { origin: origin.into(), message: message.to_string() })
+}
+
+/// A bad command line (unknown option, missing value): exits [`EXIT_CONFIG`], not restarted.
+pub fn usage_error(message: impl Into<String>) -> RuntimeError {
+    RuntimeError::Usage(message.into())
+}
+
 /// Exit status of a service that cannot start because of its configuration (sysexits
 /// `EX_CONFIG`): a bad deployment file or section, an unknown option, a backend that is not
 /// built in. Restarting would not help, so the launcher does not restart it and the systemd
@@ -239,7 +250,8 @@ impl Runtime {
         if let Some(c) = args.clock {
             file.deployment.clock = c;
         }
-        let file = DeploymentFile::parse(&file.to_toml()?, file.origin(), std::path::Path::new("/"))?;
+        // re-validate with the overrides; relative paths keep resolving against the file's directory
+        let file = DeploymentFile::parse(&file.to_toml()?, file.origin(), file.dir())?;
         Self::with_file(service, file, args.rest)
     }
 

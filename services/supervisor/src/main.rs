@@ -8,9 +8,8 @@
 //! The `[supervisor]` section of the deployment file is the library's `SupervisorConfig`;
 //! the machine comes from `[deployment].machine` (default: the embedded JD 47).
 
-use anyhow::Context;
 use henre_machine::Machine;
-use henre_runtime::Runtime;
+use henre_runtime::{Runtime, config_error, usage_error};
 use henre_shared_types::{CylinderCommand, SensorFrame, ServiceId, ServiceState, ValveCommand, topic};
 use henre_supervisor::{Supervisor, SupervisorConfig};
 
@@ -26,15 +25,13 @@ fn main() -> std::process::ExitCode {
 fn run() -> anyhow::Result<()> {
     let rt = Runtime::start(ServiceId::Supervisor)?;
     if let Some(a) = rt.args.first() {
-        anyhow::bail!("henre-supervisor: unknown option {a:?}");
+        return Err(usage_error(format!("henre-supervisor: unknown option {a:?} (it takes none)")).into());
     }
     let cfg: SupervisorConfig = rt.file.section_as(ServiceId::Supervisor)?;
     cfg.validate().map_err(|e| rt.file.section_error(ServiceId::Supervisor, e))?;
-    let machine = match rt.file.machine_path() {
-        Some(p) => Machine::from_file(&p).with_context(|| format!("machine file {}", p.display()))?,
-        None => Machine::jd47(),
-    };
-    let mut sup = Supervisor::new(&cfg, &machine).context("building the supervisor")?;
+    let machine =
+        Machine::from_file_or_jd47(rt.file.machine_path().as_deref()).map_err(|e| config_error("machine file", e))?;
+    let mut sup = Supervisor::new(&cfg, &machine).map_err(|e| config_error("[supervisor] with the machine file", e))?;
     let ls = rt.is_lockstep();
     let ipc = &rt.ipc;
     let mut sensors = ipc.input::<SensorFrame>(topic::SENSOR_FRAME, 0)?.awaited().trigger_if(ls);

@@ -13,14 +13,17 @@
 
 use anyhow::Context;
 use henre_runtime::stats::Histogram;
-use henre_runtime::{Awaitable, Runtime};
+use henre_runtime::{Awaitable, Runtime, usage_error};
 use henre_shared_types::{SafetyState, ServiceId, ValveCommand, topic};
 use henre_valve_io::{Neutral, ValveIo, ValveIoConfig, open_backend};
 
 fn main() -> std::process::ExitCode {
     // a configuration error exits 78 (EX_CONFIG): the launcher and systemd do not restart it
     henre_runtime::exit_status_with(run(), |e| {
-        matches!(e.downcast_ref::<henre_valve_io::BackendError>(), Some(henre_valve_io::BackendError::Unavailable { .. }))
+        matches!(
+            e.downcast_ref::<henre_valve_io::BackendError>(),
+            Some(henre_valve_io::BackendError::Unavailable { .. })
+        )
     })
 }
 
@@ -31,11 +34,20 @@ fn run() -> anyhow::Result<()> {
     let mut it = rt.args.iter();
     while let Some(a) = it.next() {
         match a.as_str() {
-            "--latency-out" => latency_out = Some(it.next().context("--latency-out needs a file")?.clone()),
-            "--latency-skip-ms" => {
-                skip_ms = it.next().context("--latency-skip-ms needs a number")?.parse().context("--latency-skip-ms")?
+            "--latency-out" => {
+                latency_out =
+                    Some(it.next().ok_or_else(|| usage_error("henre-valve-io: --latency-out needs a file"))?.clone())
             }
-            other => anyhow::bail!("henre-valve-io: unknown option {other:?} (known: --latency-out FILE, --latency-skip-ms N)"),
+            "--latency-skip-ms" => {
+                let v = it.next().ok_or_else(|| usage_error("henre-valve-io: --latency-skip-ms needs a number"))?;
+                skip_ms = v.parse().map_err(|e| usage_error(format!("henre-valve-io: --latency-skip-ms {v:?}: {e}")))?
+            }
+            other => {
+                return Err(usage_error(format!(
+                    "henre-valve-io: unknown option {other:?} (known: --latency-out FILE, --latency-skip-ms N)"
+                ))
+                .into());
+            }
         }
     }
     let record_from_ns = henre_runtime::clock::monotonic_ns() + skip_ms * 1_000_000;
