@@ -127,10 +127,26 @@ pub(crate) struct LinksFile {
     pub bucket: LinkFile,
 }
 
+/// `[bucket]`: the bucket's own geometry (the tip O4 is at a4 = `dh.a4_m` from the bucket pin
+/// O3). `capacity_m3` and `heel_in_chord_m` were added after the first machine files; a file
+/// without them gets the JD 47 bucket's values ([`crate::BucketGeometry::JD47_CAPACITY_M3`],
+/// [`crate::BucketGeometry::JD47_HEEL_IN_CHORD_M`]).
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub(crate) struct BucketFile {
     pub width_m: f64,
+    #[serde(default = "jd47_capacity")]
+    pub capacity_m3: f64,
+    #[serde(default = "jd47_heel")]
+    pub heel_in_chord_m: [f64; 2],
+}
+
+fn jd47_capacity() -> f64 {
+    crate::BucketGeometry::JD47_CAPACITY_M3
+}
+
+fn jd47_heel() -> [f64; 2] {
+    crate::BucketGeometry::JD47_HEEL_IN_CHORD_M
 }
 
 #[derive(Debug, Deserialize)]

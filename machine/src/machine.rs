@@ -45,11 +45,51 @@ impl JointLimits {
     }
 }
 
-/// Bucket geometry a plant needs for soil contact (the tip is O4 of the DH chain).
+/// The bucket's own geometry, from the machine file's `[bucket]` section: what a soil model
+/// needs besides the tip (the tip is O4 of the DH chain, a4 = [`DhParameters::a4_m`] from the
+/// bucket pin O3). The machine file is the one source of these values: `henre-soil` takes
+/// them from the [`Machine`] it is built with.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct BucketGeometry {
-    /// Cutting width w (Eq. 6.x shear limit S·w·d_p) (m).
+    /// Bucket width w across the swing plane (m): the shear limit S·w·d_p (Eq. 6.7), the
+    /// cutting area S_p and the swept volume.
     pub width_m: f64,
+    /// Heaped capacity V_max (m³).
+    pub capacity_m3: f64,
+    /// The heel, i.e. the rear end of the cutting face (bottom plate), from the tip in the chord
+    /// frame `[u, v]` (m): `u` along the tip→wrist chord (direction φ), `v` across it,
+    /// positive to the left of the chord (direction φ + π/2). The cutting face tip→heel gives
+    /// the cutting area S_p, and the heel is the second object-contact point ("edge").
+    pub heel_in_chord_m: [f64; 2],
+}
+
+impl BucketGeometry {
+    /// Heaped capacity of the JD 47 bucket (m³), the default of a machine file without
+    /// `bucket.capacity_m3`.
+    pub const JD47_CAPACITY_M3: f64 = 0.07;
+    /// Heel of the JD 47 bucket in the chord frame (m), the default of a machine file without
+    /// `bucket.heel_in_chord_m`.
+    pub const JD47_HEEL_IN_CHORD_M: [f64; 2] = [0.17, -0.24];
+
+    /// Check every field against its allowed range for a bucket whose tip is `a4_m` from its
+    /// pin: width in [0.1, 2] m, capacity in [0.001, 2] m³, each heel coordinate within ±a4
+    /// and the cutting face |heel| in [0.02 m, a4] (the face stays inside the bucket). The
+    /// error names the machine-file field (`bucket.…`).
+    pub fn validate(&self, a4_m: f64) -> Result<(), MachineError> {
+        within("bucket.width_m", self.width_m, 0.1, 2.0, "m")?;
+        within("bucket.capacity_m3", self.capacity_m3, 1e-3, 2.0, "m³")?;
+        let a4 = positive("dh.a4_m", a4_m)?;
+        within("bucket.heel_in_chord_m[0]", self.heel_in_chord_m[0], -a4, a4, "m (±dh.a4_m)")?;
+        within("bucket.heel_in_chord_m[1]", self.heel_in_chord_m[1], -a4, a4, "m (±dh.a4_m)")?;
+        let face = self.heel_in_chord_m[0].hypot(self.heel_in_chord_m[1]);
+        if !(0.02..=a4).contains(&face) {
+            return Err(MachineError::invalid(
+                "bucket.heel_in_chord_m",
+                format!("the cutting face tip→heel is {face} m long; it must be in [0.02, dh.a4_m = {a4}] m"),
+            ));
+        }
+        Ok(())
+    }
 }
 
 /// Bucket pins in the r–z plane of the arm (m) at one pose: what the load-cell model of
@@ -331,6 +371,15 @@ impl Machine {
         m.finish()
     }
 
+    /// The same machine with another bucket, validated ([`BucketGeometry::validate`] against
+    /// this machine's a4).
+    pub fn with_bucket(&self, bucket: BucketGeometry) -> Result<Machine, MachineError> {
+        bucket.validate(self.dh.a4_m)?;
+        let mut m = self.clone();
+        m.bucket = bucket;
+        Ok(m)
+    }
+
     fn from_parsed(f: MachineFile) -> Result<Machine, MachineError> {
         if f.name.trim().is_empty() {
             return Err(MachineError::invalid("name", "must not be empty"));
@@ -420,7 +469,12 @@ impl Machine {
             valve("stick", &v.stick)?,
             valve("bucket", &v.bucket)?,
         ];
-        let bucket = BucketGeometry { width_m: within("bucket.width_m", f.bucket.width_m, 0.01, 3.0, "m")? };
+        let bucket = BucketGeometry {
+            width_m: f.bucket.width_m,
+            capacity_m3: f.bucket.capacity_m3,
+            heel_in_chord_m: f.bucket.heel_in_chord_m,
+        };
+        bucket.validate(dh.a4_m)?;
         let m = Machine {
             name: f.name,
             dh,

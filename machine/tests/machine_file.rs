@@ -133,3 +133,63 @@ fn with_limits_revalidates() {
     l.max[1] = 60f64.to_radians();
     assert!(m.with_limits(l).is_ok());
 }
+
+#[test]
+fn bucket_section_is_the_soil_bucket() {
+    // the JD 47 bucket: the values the soil model was tuned with (docs/soil.md)
+    let m = Machine::jd47();
+    assert_eq!(m.bucket.width_m, 0.41);
+    assert_eq!(m.bucket.capacity_m3, 0.07);
+    assert_eq!(m.bucket.heel_in_chord_m, [0.17, -0.24]);
+    // every value is read from the file
+    let wide = Machine::from_toml_str(&edited("width_m = 0.41 ", "width_m = 0.6 ")).unwrap();
+    assert_eq!(wide.bucket.width_m, 0.6);
+    let big = Machine::from_toml_str(&edited("capacity_m3 = 0.07 ", "capacity_m3 = 0.1 ")).unwrap();
+    assert_eq!(big.bucket.capacity_m3, 0.1);
+    let heel =
+        Machine::from_toml_str(&edited("heel_in_chord_m = [0.17, -0.24]", "heel_in_chord_m = [0.2, -0.2]")).unwrap();
+    assert_eq!(heel.bucket.heel_in_chord_m, [0.2, -0.2]);
+    // a file written before capacity and heel were in the schema gets the JD 47 bucket's
+    let old = edited("capacity_m3 = 0.07 ", "# ").replacen("heel_in_chord_m = [0.17, -0.24]", "", 1);
+    let old = Machine::from_toml_str(&old).unwrap();
+    assert_eq!(old.bucket, m.bucket);
+}
+
+#[test]
+fn bad_bucket_is_rejected_naming_the_field() {
+    assert_invalid(&edited("width_m = 0.41 ", "width_m = 0.05 "), "bucket.width_m", "[0.1, 2]");
+    assert_invalid(&edited("width_m = 0.41 ", "width_m = nan "), "bucket.width_m", "finite");
+    assert_invalid(&edited("capacity_m3 = 0.07 ", "capacity_m3 = 0.0 "), "bucket.capacity_m3", "[0.001, 2]");
+    assert_invalid(&edited("capacity_m3 = 0.07 ", "capacity_m3 = inf "), "bucket.capacity_m3", "finite");
+    // a heel beyond the bucket's length a4 = 0.4699 m
+    let far = edited("heel_in_chord_m = [0.17, -0.24]", "heel_in_chord_m = [0.17, -0.6]");
+    assert_invalid(&far, "bucket.heel_in_chord_m[1]", "dh.a4_m");
+    let long = edited("heel_in_chord_m = [0.17, -0.24]", "heel_in_chord_m = [0.4, -0.4]");
+    assert_invalid(&long, "bucket.heel_in_chord_m", "[0.02, dh.a4_m");
+    let short = edited("heel_in_chord_m = [0.17, -0.24]", "heel_in_chord_m = [0.01, 0.0]");
+    assert_invalid(&short, "bucket.heel_in_chord_m", "[0.02, dh.a4_m");
+    // the heel is checked against this machine's a4: a shorter bucket rejects the same heel
+    let stubby = edited("a4_m = 0.4699", "a4_m = 0.25");
+    assert_invalid(&stubby, "bucket.heel_in_chord_m", "0.25");
+    // the heel is two numbers
+    let e = error_of(&edited("heel_in_chord_m = [0.17, -0.24]", "heel_in_chord_m = [0.17]")).to_string();
+    assert!(e.contains("heel_in_chord_m"), "{e}");
+    // unknown bucket fields are rejected (no silent typo)
+    let e = error_of(&edited("capacity_m3 = 0.07 ", "capacity_m3 = 0.07\ncapacty_m3 = 0.1 ")).to_string();
+    assert!(e.contains("capacty_m3"), "{e}");
+}
+
+#[test]
+fn with_bucket_revalidates() {
+    let m = Machine::jd47();
+    let b = henre_machine::BucketGeometry { capacity_m3: 0.2, ..m.bucket };
+    let big = m.with_bucket(b).unwrap();
+    assert_eq!(big.bucket.capacity_m3, 0.2);
+    assert_eq!(big.dh, m.dh, "only the bucket changes");
+    let nan = henre_machine::BucketGeometry { width_m: f64::NAN, ..m.bucket };
+    assert!(matches!(m.with_bucket(nan), Err(MachineError::Invalid { field, .. }) if field == "bucket.width_m"));
+    let off = henre_machine::BucketGeometry { heel_in_chord_m: [0.5, 0.0], ..m.bucket };
+    assert!(
+        matches!(m.with_bucket(off), Err(MachineError::Invalid { field, .. }) if field == "bucket.heel_in_chord_m[0]")
+    );
+}

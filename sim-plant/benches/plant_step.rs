@@ -87,7 +87,7 @@ fn bench(c: &mut Criterion) {
             ..PlantInputs::default()
         })
         .collect();
-    let soil = henre_soil::Soil::new(&henre_soil::SoilConfig::default()).expect("default soil");
+    let soil = henre_soil::Soil::new(&henre_soil::SoilConfig::default(), &machine).expect("default soil");
     let in_soil = || Box::new(soil.clone()) as Box<dyn Environment>;
     for fid in [Fidelity::Reduced, Fidelity::Hifi] {
         let mut cfg = PlantConfig::with_fidelity(fid);

@@ -819,7 +819,10 @@ mod tests {
     use henre_soil::SoilConfig;
 
     fn script() -> DigScript {
-        DigScript::new(&DigParams::default(), &Soil::new(&SoilConfig::default()).unwrap())
+        DigScript::new(
+            &DigParams::default(),
+            &Soil::new(&SoilConfig::default(), &henre_machine::Machine::jd47()).unwrap(),
+        )
     }
 
     #[test]

@@ -5,8 +5,9 @@
 //!
 //! `[sim-plant]`: `fidelity` (reduced | hifi), `seed`, `scenario` (absent/"free": no contact,
 //! "soil": the default trench of `henre-soil`, or a soil config file `*.toml` — a
-//! `henre_soil::SoilConfig`: ground, bucket, buried objects `[[objects.planes]]`, validated,
-//! unknown fields rejected; give an absolute path: the runtime re-parses the deployment with `/`
+//! `henre_soil::SoilConfig`: impedance, ground, dump, buried objects `[[objects.planes]]`,
+//! validated, unknown fields rejected, a `[bucket]` table rejected as moved: the soil's bucket is
+//! the machine file's `[bucket]`; give an absolute path: the runtime re-parses the deployment with `/`
 //! as its directory, so a relative one resolves against `/`, as `config` does), `config` (a plant config file, else the library
 //! defaults), `ticks`, `initial_wrist_pose` (start at rest with the wrist at `[θ, r, z, φ]`).
 //!
@@ -187,7 +188,7 @@ fn run() -> anyhow::Result<()> {
         "free" => (Env::Free(NoEnvironment), 0),
         s if s == "soil" || s.ends_with(".toml") => {
             let cfg = soil_config(&rt, s)?;
-            let soil = Soil::new(&cfg).with_context(|| format!("[sim-plant] scenario {s:?}: soil model"))?;
+            let soil = Soil::new(&cfg, &machine).with_context(|| format!("[sim-plant] scenario {s:?}: soil model"))?;
             (Env::Soil(Box::new(soil)), cfg.objects.planes.len())
         }
         other => anyhow::bail!(

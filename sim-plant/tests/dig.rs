@@ -25,11 +25,11 @@ fn dig_plant(spec: &str, params: &DigParams) -> Plant {
 fn air() -> Soil {
     let mut c = SoilConfig::default();
     c.ground.trench_swing_rad = 3.0;
-    Soil::new(&c).unwrap()
+    Soil::new(&c, &machine()).unwrap()
 }
 
 fn soil() -> Soil {
-    Soil::new(&SoilConfig::default()).unwrap()
+    Soil::new(&SoilConfig::default(), &machine()).unwrap()
 }
 
 /// Runs `duration` s of the default script, returns the summary and every tick of the log.
@@ -309,10 +309,10 @@ fn full_bucket_force_builds_until_the_hydraulics_stall() {
         z_min_m: -0.5,
         ..DigParams::default()
     };
-    let mut cfg = SoilConfig::default();
-    cfg.bucket.capacity_m3 = 0.008;
+    // a small bucket (machine file [bucket] capacity_m3) that fills during the drag
+    let small = m.with_bucket(henre_machine::BucketGeometry { capacity_m3: 0.008, ..m.bucket }).unwrap();
     for (level, spec) in [("reduced", "none"), ("hifi", "all,-sensor_noise")] {
-        let mut sl = Soil::new(&cfg).unwrap();
+        let mut sl = Soil::new(&SoilConfig::default(), &small).unwrap();
         // (only penetrate and drag are run: the rest of this script need not be reachable)
         let start = DigController::new(&m, &params).actuator_target(&params.start_pose()).unwrap();
         let mut p = plant_with(spec, Regulator::ElectroProportional, |c| c.initial.actuators = Some(start));
@@ -332,7 +332,7 @@ fn full_bucket_force_builds_until_the_hydraulics_stall() {
             sensors = s;
             let f = truth.bucket_force[0].hypot(truth.bucket_force[1]);
             let drag = t >= params.phase_s[0];
-            if truth.bucket_volume_m3 >= cfg.bucket.capacity_m3 - 1e-12 {
+            if truth.bucket_volume_m3 >= small.bucket.capacity_m3 - 1e-12 {
                 if t_full.is_nan() {
                     t_full = t;
                 }

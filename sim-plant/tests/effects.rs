@@ -299,7 +299,7 @@ fn soil_environment_resists_digging_on_both_levels() {
     let start = m.actuators_from_joints(&joints);
     for spec in ["none", "all,-sensor_noise"] {
         let mut p = plant_with(spec, Regulator::ElectroProportional, |c| c.initial.actuators = Some(start));
-        let mut soil = henre_soil::Soil::new(&henre_soil::SoilConfig::default()).unwrap();
+        let mut soil = henre_soil::Soil::new(&henre_soil::SoilConfig::default(), &m).unwrap();
         // boom down (cylinder extends) pushes the bucket into the ground
         let ticks = run_env(&mut p, 3.0, |_| inputs([N, 7.5, N, N], 8.0), &mut soil);
         assert_eq!(ticks[0].truth.soil_contact, 0, "{spec}: starts above the ground");

@@ -12,6 +12,7 @@
 use std::hint::black_box;
 
 use criterion::{Criterion, criterion_group, criterion_main};
+use henre_machine::Machine;
 use henre_soil::{BuriedPlaneConfig, Soil, SoilConfig, TipKinematics};
 
 fn config_with_objects() -> SoilConfig {
@@ -45,19 +46,19 @@ fn bench(c: &mut Criterion) {
     });
 
     g.bench_function("soil/free_air", |b| {
-        let mut soil = Soil::new(&config_with_objects()).unwrap();
+        let mut soil = Soil::new(&config_with_objects(), &Machine::jd47()).unwrap();
         let tip = TipKinematics::new([0.0, 2.0, 0.2, 1.6], [0.0, -0.2, 0.0, 0.0]);
         b.iter(|| black_box(soil.step(black_box(&tip), dt)))
     });
 
     g.bench_function("soil/free_air_no_objects", |b| {
-        let mut soil = Soil::new(&SoilConfig::default()).unwrap();
+        let mut soil = Soil::new(&SoilConfig::default(), &Machine::jd47()).unwrap();
         let tip = TipKinematics::new([0.0, 2.0, 0.2, 1.6], [0.0, -0.2, 0.0, 0.0]);
         b.iter(|| black_box(soil.step(black_box(&tip), dt)))
     });
 
     g.bench_function("soil/drag_in_soil", |b| {
-        let mut soil = Soil::new(&config_with_objects()).unwrap();
+        let mut soil = Soil::new(&config_with_objects(), &Machine::jd47()).unwrap();
         let mut r = 2.9;
         b.iter(|| {
             // Drag inwards 0.2 m/s at 15 cm depth; wrap round and reset when the reach is used.
@@ -72,7 +73,7 @@ fn bench(c: &mut Criterion) {
     });
 
     g.bench_function("soil/object_contact", |b| {
-        let mut soil = Soil::new(&config_with_objects()).unwrap();
+        let mut soil = Soil::new(&config_with_objects(), &Machine::jd47()).unwrap();
         // Top of plane 2 is at z = −0.356 − 0.3 = −0.656 at r = 2.7; press 2 cm into it.
         let down = TipKinematics::new([0.0, 2.7, -0.676, 1.9], [0.0, 0.0, 0.0, 0.0]);
         for k in 0..200 {

@@ -8,6 +8,7 @@
 //! as the resisting force reaches F_stall = 5 kN, the boom+stick limit at 12 MPa, SPEC §1) to
 //! put the productivity on the thesis's scale (0.26–0.34 m³/min).
 
+use henre_machine::Machine;
 use henre_soil::{Soil, SoilConfig, TipKinematics, bucket_axes};
 
 const DT: f64 = 1e-3;
@@ -101,7 +102,7 @@ fn main() {
 
     println!("\n# penetration straight down at 0.1 m/s for 3 s from the surface");
     for phi in [phi_tangential, 2.0, 1.2] {
-        let mut soil = Soil::new(&cfg).unwrap();
+        let mut soil = Soil::new(&cfg, &Machine::jd47()).unwrap();
         let s = drive(&mut soil, [2.2, GROUND + 0.01], [0.0, -0.1], phi, 3.0);
         println!(
             "phi {phi:.2}: peak {:.0} N, mean {:.0} N, shears {}, fill {:.4} m3",
@@ -112,7 +113,7 @@ fn main() {
     println!("\n# drag inwards (−r) at constant depth, 0.2 m/s, until full or 6 s");
     for depth in [0.1, 0.15, 0.2, 0.3] {
         for phi in [phi_tangential, 2.0, 1.2] {
-            let mut soil = Soil::new(&cfg).unwrap();
+            let mut soil = Soil::new(&cfg, &Machine::jd47()).unwrap();
             // Sink in first (0.5 s), then drag.
             drive(&mut soil, [2.8, GROUND + 0.01], [0.0, -(depth + 0.01) / 0.5], phi, 0.5);
             let mut peak = 0.0f64;
@@ -144,7 +145,7 @@ fn main() {
     println!("\n# stall-limited dig: sink 0.25 s, drag inwards at 0.3 m/s commanded (F_stall 5 kN) until full");
     for depth in [0.15, 0.2, 0.25] {
         for phi in [phi_tangential, 2.0] {
-            let mut soil = Soil::new(&cfg).unwrap();
+            let mut soil = Soil::new(&cfg, &Machine::jd47()).unwrap();
             drive(&mut soil, [2.7, GROUND + 0.01], [0.0, -(depth + 0.01) / 0.25], phi, 0.25);
             let (t, peak, mean, dist) = stall_drag(&mut soil, [2.7, GROUND - depth], [-1.0, 0.0], 0.3, phi, 20.0);
             // Rest of the cycle (curl, lift, swing, dump, return) ≈ 8 s for a practiced operator.

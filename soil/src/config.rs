@@ -1,8 +1,15 @@
-//! The soil configuration (TOML via serde, then [`SoilConfig::validate`]).
+//! The soil configuration (TOML via serde, then [`SoilConfig::validate`]): the soil's own
+//! physics — DiMaio impedance, ground/trench, dumping, buried objects.
 //!
 //! Every value is SI. The defaults are the parameter set argued for in `docs/soil.md`
 //! (the thesis gives none of them; SPEC §6 gives orders of magnitude); `config/default.toml`
 //! in this crate spells the same set out as a file.
+//!
+//! The bucket's geometry (width, capacity, heel, a4) is **not** here: it is the machine's, from
+//! the machine file's `[bucket]` section and `dh.a4_m` ([`henre_machine::BucketGeometry`]), and
+//! [`crate::Soil::new`] takes it from the [`henre_machine::Machine`] it is given. A soil config
+//! that still has a `[bucket]` table (the old schema) is rejected by [`SoilConfig::validate`]
+//! with [`SoilError::MovedToMachine`] naming the field — never silently used or ignored.
 
 use serde::{Deserialize, Serialize};
 
@@ -27,6 +34,22 @@ pub enum SoilError {
     /// The TOML text does not parse into a [`SoilConfig`] (unknown field, wrong type, …).
     #[error("soil config does not parse: {0}")]
     Parse(String),
+    /// The soil config sets bucket geometry, which moved to the machine file.
+    #[error(
+        "soil config: `{field}` is bucket geometry, which moved to the machine file ({to} in \
+         deploy/machines/*.toml); remove it from the soil config — the soil takes its bucket from \
+         the machine it is built with"
+    )]
+    MovedToMachine {
+        /// Dotted path of the field in the soil config, e.g. `bucket.width_m`.
+        field: String,
+        /// Where it lives in the machine file, e.g. `[bucket] width_m`.
+        to: String,
+    },
+    /// The machine's bucket geometry is not usable (a [`henre_machine::Machine`] whose public
+    /// `bucket` was changed after loading without [`henre_machine::Machine::with_bucket`]).
+    #[error("soil: the machine's bucket: {0}")]
+    Bucket(henre_machine::MachineError),
 }
 
 fn check(field: &str, value: f64, lo: f64, hi: f64) -> Result<(), SoilError> {
@@ -41,12 +64,11 @@ fn check(field: &str, value: f64, lo: f64, hi: f64) -> Result<(), SoilError> {
     }
 }
 
-/// Everything the soil needs: bucket, DiMaio impedance, ground/trench, dumping, buried objects.
+/// Everything the soil needs besides the bucket (which is the machine's): DiMaio impedance,
+/// ground/trench, dumping, buried objects.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
 #[serde(deny_unknown_fields, default)]
 pub struct SoilConfig {
-    /// Bucket geometry the soil model needs (the machine file is the plant's; pass its values).
-    pub bucket: BucketConfig,
     /// DiMaio impedance parameters (Eq. 6.2–6.10).
     pub impedance: ImpedanceConfig,
     /// Ground surface, trench sector and the 256-bin profile along r.
@@ -55,31 +77,20 @@ pub struct SoilConfig {
     pub dump: DumpConfig,
     /// Buried planes and their contact law.
     pub objects: ObjectsConfig,
+    /// A `[bucket]` table of the old schema, kept only so that [`SoilConfig::validate`] can name
+    /// its fields as moved to the machine file; never used. Not written back out.
+    #[serde(rename = "bucket", skip_serializing_if = "Option::is_none")]
+    moved_bucket: Option<toml::Table>,
 }
 
-/// Bucket geometry, in the swing plane.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct BucketConfig {
-    /// Bucket width w (m), across the swing plane. Used in the shear limit S·w·d_p, the cutting
-    /// area S_p and the swept volume.
-    pub width_m: f64,
-    /// Heaped capacity V_max (m³).
-    pub capacity_m3: f64,
-    /// Tip-to-wrist distance a4 (m) — informational here (the tip is the model's point), checked
-    /// against the heel position so the cutting face stays inside the bucket.
-    pub a4_m: f64,
-    /// The heel, i.e. the rear end of the cutting face (bottom plate), from the tip in the chord
-    /// frame `[u, v]` (m): `u` along the tip→wrist chord (direction φ), `v` across it,
-    /// positive to the left of the chord (direction φ + π/2). The cutting face tip→heel is the
-    /// bucket profile: its length below the surface gives the cutting area S_p, and the heel is
-    /// the second object-contact point ("edge").
-    pub heel_in_chord_m: [f64; 2],
-}
-
-impl Default for BucketConfig {
-    fn default() -> Self {
-        Self { width_m: 0.41, capacity_m3: 0.07, a4_m: 0.47, heel_in_chord_m: [0.17, -0.24] }
+/// Where each field of the old soil `[bucket]` table lives in the machine file.
+fn machine_home(key: &str) -> &'static str {
+    match key {
+        "width_m" => "`[bucket] width_m`",
+        "capacity_m3" => "`[bucket] capacity_m3`",
+        "heel_in_chord_m" => "`[bucket] heel_in_chord_m`",
+        "a4_m" => "`[dh] a4_m`",
+        _ => "the `[bucket]` section",
     }
 }
 
@@ -241,15 +252,15 @@ impl SoilConfig {
     }
 
     /// Check every field against its allowed range; the error names the field and the range.
+    /// A config with a `[bucket]` table is rejected with [`SoilError::MovedToMachine`].
     pub fn validate(&self) -> Result<(), SoilError> {
-        let b = &self.bucket;
-        check("bucket.width_m", b.width_m, 0.1, 2.0)?;
-        check("bucket.capacity_m3", b.capacity_m3, 1e-3, 2.0)?;
-        check("bucket.a4_m", b.a4_m, 0.1, 2.0)?;
-        check("bucket.heel_in_chord_m[0]", b.heel_in_chord_m[0], -b.a4_m, b.a4_m)?;
-        check("bucket.heel_in_chord_m[1]", b.heel_in_chord_m[1], -b.a4_m, b.a4_m)?;
-        let heel_len = b.heel_in_chord_m[0].hypot(b.heel_in_chord_m[1]);
-        check("bucket.heel_in_chord_m (length)", heel_len, 0.02, b.a4_m)?;
+        if let Some(b) = &self.moved_bucket {
+            let (field, to) = match b.keys().next() {
+                Some(k) => (format!("bucket.{k}"), machine_home(k)),
+                None => ("bucket".to_owned(), "the `[bucket]` section"),
+            };
+            return Err(SoilError::MovedToMachine { field, to: to.to_owned() });
+        }
 
         let i = &self.impedance;
         check("impedance.delta_rad", i.delta_rad, -std::f64::consts::PI, std::f64::consts::PI)?;

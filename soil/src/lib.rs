@@ -19,8 +19,10 @@
 //! Parameter choices and their reasoning: `docs/soil.md`.
 //!
 //! ```
+//! use henre_machine::Machine;
 //! use henre_soil::{Soil, SoilConfig, TipKinematics};
-//! let mut soil = Soil::new(&SoilConfig::default()).unwrap();
+//! // the soil's physics from its config, the bucket (width, capacity, heel) from the machine file
+//! let mut soil = Soil::new(&SoilConfig::default(), &Machine::jd47()).unwrap();
 //! // Tip 10 cm below the ground (z = −0.356 m), pushed down at 0.1 m/s.
 //! let tip = TipKinematics::new([0.0, 2.0, -0.456, 2.0], [0.0, 0.0, -0.1, 0.0]);
 //! let w = soil.step(&tip, 1e-3);
@@ -38,10 +40,11 @@ mod types;
 pub const PROFILE_BINS: usize = 256;
 
 pub use config::{
-    BucketConfig, BuriedPlaneConfig, DumpConfig, GroundConfig, ImpedanceConfig, MAX_OBJECTS, ObjectsConfig, SoilConfig,
-    SoilError,
+    BuriedPlaneConfig, DumpConfig, GroundConfig, ImpedanceConfig, MAX_OBJECTS, ObjectsConfig, SoilConfig, SoilError,
 };
 pub use dimaio::{StiffnessCentre, accumulation_lambda, bucket_axes};
+/// The bucket geometry the soil uses, from the machine file (`henre-machine`).
+pub use henre_machine::BucketGeometry;
 pub use objects::{BuriedPlane, ContactEpisode, EPISODE_LOG_LEN, ObjectContactStats, PlacementRegion, random_planes};
 pub use profile::TrenchProfile;
 pub use soil::{MAX_STEP_S, Soil};

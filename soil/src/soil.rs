@@ -1,6 +1,8 @@
 //! [`Soil`]: the DiMaio model, the trench profile, the bucket fill, the pile and the buried
 //! objects stepped together once per plant step.
 
+use henre_machine::{BucketGeometry, Machine};
+
 use crate::PROFILE_BINS;
 use crate::config::{SoilConfig, SoilError};
 use crate::dimaio::{self, CutState, StiffnessCentre, wrap_pi};
@@ -17,6 +19,7 @@ pub const MAX_STEP_S: f64 = 0.1;
 #[derive(Debug, Clone)]
 pub struct Soil {
     cfg: SoilConfig,
+    bucket: BucketGeometry,
     profile: TrenchProfile,
     planes: Vec<BuriedPlane>,
     latches: Vec<[Latch; 2]>,
@@ -34,15 +37,18 @@ pub struct Soil {
 }
 
 impl Soil {
-    /// Validate `cfg` and build the soil at its initial surface.
-    pub fn new(cfg: &SoilConfig) -> Result<Self, SoilError> {
+    /// Validate `cfg` and build the soil at its initial surface, for the bucket of `machine`
+    /// (the machine file's `[bucket]`: width, capacity, heel; checked again against its a4).
+    pub fn new(cfg: &SoilConfig, machine: &Machine) -> Result<Self, SoilError> {
         cfg.validate()?;
+        let bucket = machine.bucket;
+        bucket.validate(machine.dh.a4_m).map_err(SoilError::Bucket)?;
         let g = &cfg.ground;
         let initial: [f64; PROFILE_BINS] = match &g.initial_surface_z_m {
             Some(h) => core::array::from_fn(|i| h[i]),
             None => [g.surface_z_m; PROFILE_BINS],
         };
-        let mut profile = TrenchProfile::new(g.r_start_m, g.r_end_m, cfg.bucket.width_m, initial);
+        let mut profile = TrenchProfile::new(g.r_start_m, g.r_end_m, bucket.width_m, initial);
         let planes: Vec<BuriedPlane> =
             cfg.objects.planes.iter().map(|p| BuriedPlane::from_config(p, profile.surface_at(p.r_m))).collect();
         for plane in &planes {
@@ -56,6 +62,7 @@ impl Soil {
         let n = planes.len();
         Ok(Self {
             cfg: cfg.clone(),
+            bucket,
             profile,
             planes,
             latches: vec![[Latch::default(); 2]; n],
@@ -112,7 +119,7 @@ impl Soil {
 
         // Heel (rear end of the cutting face) in (r, z), from the chord frame.
         let (sp, cp) = phi.sin_cos();
-        let [hu, hv] = self.cfg.bucket.heel_in_chord_m;
+        let [hu, hv] = self.bucket.heel_in_chord_m;
         let d_heel = [hu * cp - hv * sp, hu * sp + hv * cp];
         let heel = [r + d_heel[0], z + d_heel[1]];
 
@@ -132,13 +139,13 @@ impl Soil {
             let heel_depth = self.profile.pass_surface_at(heel[0]) - heel[1];
             let engaged = if heel_depth >= 0.0 { 1.0 } else { depth / (depth - heel_depth) };
             let face_len = (d_heel[0] * d_heel[0] + d_heel[1] * d_heel[1]).sqrt();
-            let area = self.cfg.bucket.width_m * face_len * engaged;
+            let area = self.bucket.width_m * face_len * engaged;
             let cut = CutState {
                 depth_m: depth,
                 area_m2: area,
                 v_load_m3: self.v_load_m3,
-                v_max_m3: self.cfg.bucket.capacity_m3,
-                width_m: self.cfg.bucket.width_m,
+                v_max_m3: self.bucket.capacity_m3,
+                width_m: self.bucket.width_m,
             };
             let d = dimaio::step(&self.cfg.impedance, centre, &tip.pose, &rate, &cut, dt_s);
             if d.sheared {
@@ -152,7 +159,7 @@ impl Soil {
             out.cutting_area_m2 = area;
             // The tip's swept volume goes into the bucket, up to its capacity.
             let [r0, z0] = self.prev_rz.unwrap_or([r, z]);
-            let room = self.cfg.bucket.capacity_m3 - self.v_load_m3;
+            let room = self.bucket.capacity_m3 - self.v_load_m3;
             self.v_load_m3 += self.profile.cut(r0, z0, r, z, room);
         }
 
@@ -194,7 +201,7 @@ impl Soil {
 
         // Dumping: curled open out of the soil, the load leaves the bucket.
         if self.centre.is_none() && self.v_load_m3 > 0.0 && cp <= self.cos_open {
-            let dv = self.v_load_m3.min(self.cfg.bucket.capacity_m3 / self.cfg.dump.time_s * dt_s);
+            let dv = self.v_load_m3.min(self.bucket.capacity_m3 / self.cfg.dump.time_s * dt_s);
             let spilled_back = in_sector && self.profile.spill(r, self.cfg.dump.spill_half_width_m, dv);
             if !spilled_back {
                 self.v_pile_m3 += dv;
@@ -219,6 +226,11 @@ impl Soil {
         &self.cfg
     }
 
+    /// The bucket this soil was built for (the machine's, [`Machine::bucket`]).
+    pub fn bucket(&self) -> &BucketGeometry {
+        &self.bucket
+    }
+
     /// Soil in the bucket, V_load (m³).
     pub fn bucket_m3(&self) -> f64 {
         self.v_load_m3
@@ -226,7 +238,7 @@ impl Soil {
 
     /// Bucket capacity V_max (m³).
     pub fn capacity_m3(&self) -> f64 {
-        self.cfg.bucket.capacity_m3
+        self.bucket.capacity_m3
     }
 
     /// Soil dumped on the pile (m³).

@@ -10,10 +10,10 @@ use henre_soil::{Soil, SoilConfig, TipKinematics};
 #[test]
 fn force_builds_with_penetration_and_relieves_at_shear() {
     let cfg = SoilConfig::default();
-    let mut soil = Soil::new(&cfg).unwrap();
+    let mut soil = Soil::new(&cfg, &Machine::jd47()).unwrap();
     let phi = phi_aligned(&cfg); // e_n = +z: pushing down is a normal penetration
     let s = line(&mut soil, [2.0, GROUND - 1e-3], [0.0, -0.05], 0.0, phi, 4.0, DT);
-    let limit = |d: f64| cfg.impedance.shear_strength_pa * cfg.bucket.width_m * d;
+    let limit = |d: f64| cfg.impedance.shear_strength_pa * bucket().width_m * d;
     let shears: Vec<usize> = (1..s.len()).filter(|&k| s[k].w.sheared).collect();
     assert!(shears.len() >= 3, "expected repeated shear-off, got {}", shears.len());
     let mut pre_shear_peaks = Vec::new();
@@ -45,7 +45,7 @@ fn force_builds_with_penetration_and_relieves_at_shear() {
 
     // Breakout forces of a few kN for a brisk 0.1 m/s push to 0.3 m (SPEC §6; thesis
     // digging-force peaks 3–6 kN).
-    let mut soil = Soil::new(&cfg).unwrap();
+    let mut soil = Soil::new(&cfg, &Machine::jd47()).unwrap();
     let s = line(&mut soil, [2.0, GROUND - 1e-3], [0.0, -0.1], 0.0, phi, 3.0, DT);
     let peak = s.iter().map(|x| x.w.total().planar_force_n()).fold(0.0, f64::max);
     assert!((2000.0..6000.0).contains(&peak), "peak {peak} N");
@@ -59,7 +59,7 @@ fn stiffness_centre_follows_the_tip_faster_tangentially() {
     let start = [2.0, GROUND - 0.3];
     // Tangential (+e_t, t > t_c so λ = 1) for 15 T_rt, normal (−e_n) for 8 T_rn.
     let lag = |vel: [f64; 2], time_s: f64| {
-        let mut soil = Soil::new(&cfg).unwrap();
+        let mut soil = Soil::new(&cfg, &Machine::jd47()).unwrap();
         let s = line(&mut soil, start, vel, 0.0, phi, time_s, DT);
         let last = s.last().unwrap();
         let c = soil.stiffness_centre().expect("in soil");
@@ -88,18 +88,18 @@ fn accumulation_stops_tangential_relief_so_force_builds() {
     let (v, depth, time_s) = (0.1, 0.2, 10.0);
     let start = [2.9, GROUND - depth];
     // Reference: the same drag with a bucket that never fills noticeably (λ ≈ 1).
-    let mut big = cfg.clone();
-    big.bucket.capacity_m3 = 2.0;
-    let mut soil_ref = Soil::new(&big).unwrap();
+    let jd47 = Machine::jd47();
+    let big = jd47.with_bucket(henre_soil::BucketGeometry { capacity_m3: 2.0, ..jd47.bucket }).unwrap();
+    let mut soil_ref = Soil::new(&cfg, &big).unwrap();
     let r = line(&mut soil_ref, start, [-v, 0.0], 0.0, phi, 2.0, DT);
     let f_ref = r.last().unwrap().w.soil.f_r_n;
     let k_v_t = cfg.impedance.stiffness_n_per_m * v * cfg.impedance.t_rt_s;
     assert!(f_ref > 0.95 * k_v_t && f_ref < 1.5 * k_v_t, "empty drag {f_ref} N vs k·v·T_rt = {k_v_t} N");
 
     // Forward (−e_t, teeth first): the bucket fills, λ → 0, the force builds.
-    let mut soil = Soil::new(&cfg).unwrap();
+    let mut soil = Soil::new(&cfg, &Machine::jd47()).unwrap();
     let s = line(&mut soil, start, [-v, 0.0], 0.0, phi, time_s, DT);
-    let full = s.iter().position(|x| x.v_load >= cfg.bucket.capacity_m3).expect("bucket fills");
+    let full = s.iter().position(|x| x.v_load >= bucket().capacity_m3).expect("bucket fills");
     let at_full = s[full].w.soil.f_r_n;
     assert!(at_full > 3.0 * f_ref, "force when full {at_full} N vs empty {f_ref} N");
     assert_eq!(s[full + 1].w.lambda, 0.0);
@@ -110,12 +110,12 @@ fn accumulation_stops_tangential_relief_so_force_builds() {
     let expect = cfg.impedance.stiffness_n_per_m * v;
     assert!((slope - expect).abs() < 0.02 * expect, "slope {slope} N/s vs k·v = {expect} N/s");
     // Beyond capacity no more soil enters: it is pushed.
-    assert!((soil.bucket_m3() - cfg.bucket.capacity_m3).abs() < 1e-15);
+    assert!((soil.bucket_m3() - bucket().capacity_m3).abs() < 1e-15);
 
     // Backwards (+e_t): λ stays 1, the force stays at the empty level although the bucket fills.
-    let mut soil_b = Soil::new(&cfg).unwrap();
+    let mut soil_b = Soil::new(&cfg, &Machine::jd47()).unwrap();
     let b = line(&mut soil_b, [1.2, GROUND - depth], [v, 0.0], 0.0, phi, time_s, DT);
-    assert!(soil_b.bucket_m3() >= cfg.bucket.capacity_m3 - 1e-15);
+    assert!(soil_b.bucket_m3() >= bucket().capacity_m3 - 1e-15);
     let worst = b.iter().map(|x| x.w.soil.f_r_n.abs()).fold(0.0, f64::max);
     assert!(worst < 1.1 * f_ref, "backward drag {worst} N vs {f_ref} N");
     assert!(b.iter().all(|x| x.w.lambda == 1.0));
@@ -130,7 +130,7 @@ fn no_energy_from_nothing_on_closed_loops() {
     for (phi0, radius, period, dphi) in
         [(2.0, 0.15, 2.0, 0.0), (2.72, 0.2, 1.0, 0.3), (1.2, 0.1, 0.5, 0.5), (2.4, 0.25, 3.0, 0.2)]
     {
-        let mut soil = Soil::new(&cfg).unwrap();
+        let mut soil = Soil::new(&cfg, &Machine::jd47()).unwrap();
         let w = std::f64::consts::TAU / period;
         // A circle centred at the ground surface: the lower half is in the soil.
         let centre = [2.0, GROUND];
@@ -158,7 +158,7 @@ fn no_energy_from_nothing_on_closed_loops() {
 #[test]
 fn held_still_the_force_only_decays() {
     let cfg = SoilConfig::default();
-    let mut soil = Soil::new(&cfg).unwrap();
+    let mut soil = Soil::new(&cfg, &Machine::jd47()).unwrap();
     let phi = 2.0;
     let s = line(&mut soil, [2.0, GROUND - 1e-3], [-0.05, -0.1], 0.0, phi, 1.5, DT);
     let end = s.last().unwrap().tip.pose;
@@ -185,7 +185,7 @@ fn free_mass_in_soil_is_stable_at_1ms_and_substep() {
     let phi = 2.0;
     for dt in [1e-3, 1e-4] {
         for hold_s in [0.0, 3.0] {
-            let mut soil = Soil::new(&cfg).unwrap();
+            let mut soil = Soil::new(&cfg, &Machine::jd47()).unwrap();
             // Load the soil: a quick 4 cm push down and sideways from 10 cm deep.
             let load = line(&mut soil, [2.0, GROUND - 0.1], [0.2, -0.2], 0.0, phi, 0.2, dt);
             let mut p = [load.last().unwrap().tip.pose[1], load.last().unwrap().tip.pose[2]];
@@ -227,7 +227,7 @@ fn free_mass_in_soil_is_stable_at_1ms_and_substep() {
 fn step_size_consistency() {
     let cfg = SoilConfig::default();
     let run = |dt: f64| {
-        let mut soil = Soil::new(&cfg).unwrap();
+        let mut soil = Soil::new(&cfg, &Machine::jd47()).unwrap();
         let s = line(&mut soil, [2.8, GROUND - 0.05], [-0.2, -0.05], 0.0, 2.0, 3.0, dt);
         let mean = s.iter().map(|x| x.w.total().planar_force_n()).sum::<f64>() / s.len() as f64;
         (mean, soil.bucket_m3(), soil.removed_m3())
@@ -244,7 +244,7 @@ fn step_size_consistency() {
 #[test]
 fn swinging_in_the_soil_resists_and_leaving_the_sector_ends_the_pass() {
     let cfg = SoilConfig::default();
-    let mut soil = Soil::new(&cfg).unwrap();
+    let mut soil = Soil::new(&cfg, &Machine::jd47()).unwrap();
     let r = 2.0;
     let omega = 0.2; // rad/s → v_θ = r·ω
     let s =

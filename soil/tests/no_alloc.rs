@@ -1,6 +1,7 @@
 //! The per-step path allocates nothing: a counting global allocator around a whole dig cycle
 //! (in soil, shear, fill, object contact, episodes ending, dumping, spilling, bad input).
 
+use henre_machine::Machine;
 use henre_soil::{BuriedPlaneConfig, Soil, SoilConfig, TipKinematics};
 
 use henre_alloc_counter::allocations_during;
@@ -13,7 +14,7 @@ fn step_does_not_allocate() {
     let mut cfg = SoilConfig::default();
     cfg.objects.planes =
         vec![BuriedPlaneConfig { r_m: 2.0, depth_m: 0.3, angle_rad: 0.1, length_m: 0.5, thickness_m: 0.1 }];
-    let mut soil = Soil::new(&cfg).unwrap();
+    let mut soil = Soil::new(&cfg, &Machine::jd47()).unwrap();
     let g = -0.356;
     let mut tips = [TipKinematics::default(); 8000];
     for (k, tip) in tips.iter_mut().enumerate() {

@@ -31,7 +31,7 @@ fn contact_force_is_stiffness_times_penetration_along_the_normal() {
         let k = cfg.objects.stiffness_n_per_m;
         let phi = phi_aligned(&cfg); // heel well above the tip: only the tip touches
         for delta in [0.005, 0.02, 0.04] {
-            let mut soil = Soil::new(&cfg).unwrap();
+            let mut soil = Soil::new(&cfg, &Machine::jd47()).unwrap();
             let plane = soil.objects()[0];
             let n = plane.normal;
             let c = plane.top_centre_m;
@@ -52,7 +52,7 @@ fn contact_force_is_stiffness_times_penetration_along_the_normal() {
 fn the_bucket_cannot_pass_through() {
     let cfg = site(0.0);
     let k = cfg.objects.stiffness_n_per_m;
-    let mut soil = Soil::new(&cfg).unwrap();
+    let mut soil = Soil::new(&cfg, &Machine::jd47()).unwrap();
     let top = soil.objects()[0].top_centre_m[1];
     // Driven 0.2 m down through a 0.1 m slab: the top face stays latched and keeps pushing.
     let s = line(&mut soil, [2.0, top + 0.05], [0.0, -0.25 / 2.0], 0.0, phi_aligned(&cfg), 2.0, DT);
@@ -72,7 +72,7 @@ fn the_bucket_cannot_pass_through() {
 #[test]
 fn an_object_is_not_dug_out_and_each_hit_is_an_episode() {
     let cfg = site(0.2);
-    let mut soil = Soil::new(&cfg).unwrap();
+    let mut soil = Soil::new(&cfg, &Machine::jd47()).unwrap();
     let plane = soil.objects()[0];
     let phi = 2.0;
     let (a, n, c) = (plane.along, plane.normal, plane.top_centre_m);
@@ -134,7 +134,7 @@ fn an_object_is_not_dug_out_and_each_hit_is_an_episode() {
 #[test]
 fn contact_chatter_within_the_gap_is_one_episode() {
     let cfg = site(0.0);
-    let mut soil = Soil::new(&cfg).unwrap();
+    let mut soil = Soil::new(&cfg, &Machine::jd47()).unwrap();
     let top = soil.objects()[0].top_centre_m[1];
     // Tap the top 10 times at 50 Hz (20 ms between taps < 50 ms gap).
     let phi = phi_aligned(&cfg);
@@ -160,7 +160,7 @@ fn contact_chatter_within_the_gap_is_one_episode() {
 fn objects_are_passive() {
     for angle in [0.0, 0.4] {
         let cfg = site(angle);
-        let mut soil = Soil::new(&cfg).unwrap();
+        let mut soil = Soil::new(&cfg, &Machine::jd47()).unwrap();
         let plane = soil.objects()[0];
         let (n, a, c) = (plane.normal, plane.along, plane.top_centre_m);
         // An ellipse through the top face: 3 cm deep at the bottom, 0.4 m along it.
@@ -187,12 +187,12 @@ fn objects_are_passive() {
 #[test]
 fn the_heel_touches_too_and_makes_a_torque() {
     let cfg = site(0.0);
-    let mut soil = Soil::new(&cfg).unwrap();
+    let mut soil = Soil::new(&cfg, &Machine::jd47()).unwrap();
     let top = soil.objects()[0].top_centre_m[1];
     // Bucket curled so the heel (rear of the cutting face) is below the tip: φ = 0.3 puts the
     // heel at (0.17·cos − (−0.24)·sin, 0.17·sin + (−0.24)·cos) ≈ (0.23, −0.18) from the tip.
     let phi: f64 = 0.3;
-    let [hu, hv] = cfg.bucket.heel_in_chord_m;
+    let [hu, hv] = bucket().heel_in_chord_m;
     let d = [hu * phi.cos() - hv * phi.sin(), hu * phi.sin() + hv * phi.cos()];
     assert!(d[1] < -0.1);
     let tip_r = 2.0 - d[0];

@@ -36,8 +36,8 @@ fn scripted(soil: &mut Soil) -> Vec<Sample> {
 fn deterministic_and_reset_replays_exactly() {
     let mut cfg = SoilConfig::default();
     cfg.objects.planes = random_planes(3, 3, &PlacementRegion::default());
-    let mut a = Soil::new(&cfg).unwrap();
-    let mut b = Soil::new(&cfg).unwrap();
+    let mut a = Soil::new(&cfg, &Machine::jd47()).unwrap();
+    let mut b = Soil::new(&cfg, &Machine::jd47()).unwrap();
     let sa = scripted(&mut a);
     let sb = scripted(&mut b);
     assert!(a.pile_m3() > 0.0, "the script digs and dumps");
@@ -56,7 +56,7 @@ fn deterministic_and_reset_replays_exactly() {
 #[test]
 fn non_finite_tip_or_bad_step_gives_zero_force_and_a_fault() {
     let cfg = SoilConfig::default();
-    let mut soil = Soil::new(&cfg).unwrap();
+    let mut soil = Soil::new(&cfg, &Machine::jd47()).unwrap();
     line(&mut soil, [2.6, GROUND - 0.2], [-0.2, 0.0], 0.0, 2.0, 1.0, DT);
     let (v, surf, centre, t) = (soil.bucket_m3(), *soil.surface_z_m(), soil.stiffness_centre(), soil.time_s());
     let good = TipKinematics::new([0.0, 2.4, GROUND - 0.2, 2.0], [0.0, -0.2, 0.0, 0.0]);
@@ -92,7 +92,7 @@ fn an_overflowing_contact_force_is_zeroed_and_counted() {
     let mut cfg = SoilConfig::default();
     cfg.objects.planes =
         vec![henre_soil::BuriedPlaneConfig { r_m: 2.0, depth_m: 0.4, angle_rad: 0.0, length_m: 0.6, thickness_m: 0.1 }];
-    let mut soil = Soil::new(&cfg).unwrap();
+    let mut soil = Soil::new(&cfg, &Machine::jd47()).unwrap();
     let phi = phi_aligned(&cfg);
     line(&mut soil, [2.0, -0.74], [0.0, -0.1], 0.0, phi, 0.3, DT);
     assert!(soil.last().object_contact());
@@ -106,17 +106,25 @@ fn an_overflowing_contact_force_is_zeroed_and_counted() {
 fn config_errors_name_the_field_and_range() {
     let mut cfg = SoilConfig::default();
     cfg.impedance.t_rn_s = 0.05; // below T_rt = 0.1
-    let e = Soil::new(&cfg).unwrap_err();
+    let e = Soil::new(&cfg, &Machine::jd47()).unwrap_err();
     let msg = e.to_string();
     assert!(msg.contains("impedance.t_rn_s") && msg.contains("T_rt"), "{msg}");
 
-    let mut cfg = SoilConfig::default();
-    cfg.bucket.capacity_m3 = f64::NAN;
-    assert!(matches!(cfg.validate(), Err(SoilError::OutOfRange { field, .. }) if field == "bucket.capacity_m3"));
+    // a machine whose public bucket was broken after loading: the soil checks it again
+    let mut broken = Machine::jd47();
+    broken.bucket.capacity_m3 = f64::NAN;
+    let e = Soil::new(&SoilConfig::default(), &broken).unwrap_err();
+    assert!(
+        matches!(&e, SoilError::Bucket(henre_machine::MachineError::Invalid { field, .. }) if field == "bucket.capacity_m3"),
+        "{e}"
+    );
+    broken.bucket = Machine::jd47().bucket;
+    broken.bucket.heel_in_chord_m = [0.6, 0.0];
+    assert!(Soil::new(&SoilConfig::default(), &broken).unwrap_err().to_string().contains("bucket.heel_in_chord_m"));
 
     let mut cfg = SoilConfig::default();
     cfg.ground.initial_surface_z_m = Some(vec![-0.3; 100]);
-    assert!(Soil::new(&cfg).unwrap_err().to_string().contains("exactly 256"));
+    assert!(Soil::new(&cfg, &Machine::jd47()).unwrap_err().to_string().contains("exactly 256"));
 
     let mut cfg = SoilConfig::default();
     cfg.objects.planes = random_planes(1, 3, &PlacementRegion::default());
@@ -135,12 +143,68 @@ fn the_shipped_default_file_is_the_default() {
     assert_eq!(SoilConfig::from_toml_str(text).unwrap(), SoilConfig::default());
     // A partial file takes the defaults for the rest.
     let cfg = SoilConfig::from_toml_str(
-        "[bucket]\nwidth_m = 0.6\n[[objects.planes]]\nr_m = 2.0\ndepth_m = 0.3\nangle_rad = 0.1\nlength_m = 0.5\n",
+        "[dump]\ntime_s = 1.5\n[[objects.planes]]\nr_m = 2.0\ndepth_m = 0.3\nangle_rad = 0.1\nlength_m = 0.5\n",
     )
     .unwrap();
-    assert_eq!(cfg.bucket.width_m, 0.6);
+    assert_eq!(cfg.dump.time_s, 1.5);
+    assert_eq!(cfg.dump.phi_open_rad, SoilConfig::default().dump.phi_open_rad);
     assert_eq!(cfg.objects.planes[0].thickness_m, 0.1);
     assert_eq!(cfg.impedance, SoilConfig::default().impedance);
+}
+
+/// The old schema's `[bucket]` (bucket geometry in the soil config) is rejected, naming the
+/// field and where it lives now; it is never used or silently ignored.
+#[test]
+fn bucket_geometry_in_the_soil_config_is_rejected_as_moved() {
+    for (text, field, to) in [
+        ("[bucket]\nwidth_m = 0.41\n", "bucket.width_m", "`[bucket] width_m`"),
+        ("[bucket]\ncapacity_m3 = 0.07\n", "bucket.capacity_m3", "`[bucket] capacity_m3`"),
+        ("[bucket]\nheel_in_chord_m = [0.17, -0.24]\n", "bucket.heel_in_chord_m", "`[bucket] heel_in_chord_m`"),
+        ("[bucket]\na4_m = 0.47\n", "bucket.a4_m", "`[dh] a4_m`"),
+        ("[bucket]\n", "bucket", "the `[bucket]` section"),
+    ] {
+        // rejected even when the value agrees with the machine
+        let e = SoilConfig::from_toml_str(text).unwrap_err();
+        assert_eq!(e, SoilError::MovedToMachine { field: field.into(), to: to.into() }, "{text}");
+        let msg = e.to_string();
+        assert!(msg.contains(field) && msg.contains("machine file") && msg.contains(to), "{msg}");
+    }
+    // the old default file, bucket and all: the first bucket field is named
+    let old = format!(
+        "[bucket]\nwidth_m = 0.41\ncapacity_m3 = 0.07\na4_m = 0.47\nheel_in_chord_m = [0.17, -0.24]\n\n{}",
+        include_str!("../config/default.toml")
+    );
+    let e = SoilConfig::from_toml_str(&old).unwrap_err();
+    assert!(matches!(&e, SoilError::MovedToMachine { field, .. } if field.starts_with("bucket.")), "{e}");
+    // a config parsed without validate() is still refused by the soil
+    let cfg: SoilConfig = toml::from_str("[bucket]\nwidth_m = 0.6\n").unwrap();
+    assert!(matches!(Soil::new(&cfg, &Machine::jd47()), Err(SoilError::MovedToMachine { .. })));
+    // and a valid config written back out has no bucket table
+    let text = toml::to_string(&SoilConfig::default()).unwrap();
+    assert!(!text.contains("bucket"), "{text}");
+    assert_eq!(SoilConfig::from_toml_str(&text).unwrap(), SoilConfig::default());
+}
+
+/// The soil digs with the machine's bucket: a wider bucket (machine file) cuts a wider trench
+/// and meets a proportionally higher shear limit.
+#[test]
+fn the_bucket_comes_from_the_machine() {
+    let cfg = SoilConfig::default();
+    let jd47 = Machine::jd47();
+    let soil = Soil::new(&cfg, &jd47).unwrap();
+    assert_eq!(*soil.bucket(), jd47.bucket);
+    assert_eq!(soil.capacity_m3(), jd47.bucket.capacity_m3);
+    let text = henre_machine::JD47_TOML.replacen("width_m = 0.41 ", "width_m = 0.82 ", 1);
+    let wide = Machine::from_toml_str(&text).unwrap();
+    let mut narrow_soil = Soil::new(&cfg, &jd47).unwrap();
+    let mut wide_soil = Soil::new(&cfg, &wide).unwrap();
+    assert_eq!(wide_soil.bucket().width_m, 0.82);
+    let a = line(&mut narrow_soil, [2.6, GROUND - 0.05], [-0.1, 0.0], 0.0, 2.0, 1.0, DT);
+    let b = line(&mut wide_soil, [2.6, GROUND - 0.05], [-0.1, 0.0], 0.0, 2.0, 1.0, DT);
+    let (va, vb) = (narrow_soil.removed_m3(), wide_soil.removed_m3());
+    assert!(va > 0.0 && (vb / va - 2.0).abs() < 1e-9, "removed {va} vs {vb} m³");
+    let (aa, ab) = (a.last().unwrap().w.cutting_area_m2, b.last().unwrap().w.cutting_area_m2);
+    assert!(aa > 0.0 && (ab / aa - 2.0).abs() < 1e-9, "cutting area {aa} vs {ab} m²");
 }
 
 #[test]
@@ -157,7 +221,7 @@ fn random_planes_are_seeded_and_in_range() {
     }
     let mut cfg = SoilConfig::default();
     cfg.objects.planes = a;
-    assert!(Soil::new(&cfg).is_ok());
+    assert!(Soil::new(&cfg, &Machine::jd47()).is_ok());
 }
 
 fn wild() -> impl proptest::strategy::Strategy<Value = f64> {
@@ -176,7 +240,7 @@ proptest::proptest! {
     ) {
         let mut cfg = SoilConfig::default();
         cfg.objects.planes = random_planes(11, 3, &PlacementRegion::default());
-        let mut soil = Soil::new(&cfg).unwrap();
+        let mut soil = Soil::new(&cfg, &Machine::jd47()).unwrap();
         for (pose, rate, dt) in seq {
             let tip = TipKinematics::new(pose, rate);
             let w = soil.step(&tip, dt);

@@ -12,14 +12,14 @@ use proptest::prelude::*;
 #[test]
 fn drag_cuts_the_profile_and_fills_the_bucket() {
     let cfg = SoilConfig::default();
-    let mut soil = Soil::new(&cfg).unwrap();
+    let mut soil = Soil::new(&cfg, &Machine::jd47()).unwrap();
     let depth = 0.1;
     // 0.5 m drag at 10 cm: 0.1 × 0.5 × 0.41 = 0.0205 m³ (under capacity).
     line(&mut soil, [2.6, GROUND - depth], [-0.1, 0.0], 0.0, 2.0, 5.0, DT);
-    let expect = depth * 0.5 * cfg.bucket.width_m;
+    let expect = depth * 0.5 * bucket().width_m;
     let bin = soil.profile().bin_m();
     assert!(
-        (soil.bucket_m3() - expect).abs() < 2.0 * depth * bin * cfg.bucket.width_m,
+        (soil.bucket_m3() - expect).abs() < 2.0 * depth * bin * bucket().width_m,
         "{} vs {expect}",
         soil.bucket_m3()
     );
@@ -45,17 +45,17 @@ fn drag_cuts_the_profile_and_fills_the_bucket() {
 #[test]
 fn full_bucket_stops_filling_and_dumps_to_the_pile() {
     let cfg = SoilConfig::default();
-    let mut soil = Soil::new(&cfg).unwrap();
+    let mut soil = Soil::new(&cfg, &Machine::jd47()).unwrap();
     line(&mut soil, [2.9, GROUND - 0.25], [-0.2, 0.0], 0.0, 2.0, 5.0, DT);
-    assert!((soil.bucket_m3() - cfg.bucket.capacity_m3).abs() < 1e-15, "full: {}", soil.bucket_m3());
+    assert!((soil.bucket_m3() - bucket().capacity_m3).abs() < 1e-15, "full: {}", soil.bucket_m3());
     let removed = soil.removed_m3();
-    assert!((removed - cfg.bucket.capacity_m3).abs() < 1e-12, "no more soil leaves the trench once full");
+    assert!((removed - bucket().capacity_m3).abs() < 1e-12, "no more soil leaves the trench once full");
     // Lift out, swing to the pile side (beyond the trench sector), curled in: nothing spills.
     let carry = TipKinematics::new([1.0, 2.0, 0.2, 0.8], [0.0; 4]);
     for _ in 0..2000 {
         soil.step(&carry, DT);
     }
-    assert_eq!(soil.bucket_m3(), cfg.bucket.capacity_m3);
+    assert_eq!(soil.bucket_m3(), bucket().capacity_m3);
     // Curl open: it empties in dump.time_s onto the pile.
     let open = TipKinematics::new([1.0, 2.0, 0.2, 2.8], [0.0; 4]);
     let mut t_empty = None;
@@ -75,7 +75,7 @@ fn full_bucket_stops_filling_and_dumps_to_the_pile() {
 #[test]
 fn dumping_over_the_trench_refills_it() {
     let cfg = SoilConfig::default();
-    let mut soil = Soil::new(&cfg).unwrap();
+    let mut soil = Soil::new(&cfg, &Machine::jd47()).unwrap();
     line(&mut soil, [2.6, GROUND - 0.2], [-0.2, 0.0], 0.0, 2.0, 2.0, DT);
     let loaded = soil.bucket_m3();
     assert!(loaded > 0.03);
@@ -95,8 +95,8 @@ fn dumping_over_the_trench_refills_it() {
 fn reset_restores_the_initial_site() {
     let mut cfg = SoilConfig::default();
     cfg.objects.planes = random_planes(7, 3, &PlacementRegion::default());
-    let fresh = Soil::new(&cfg).unwrap();
-    let mut soil = Soil::new(&cfg).unwrap();
+    let fresh = Soil::new(&cfg, &Machine::jd47()).unwrap();
+    let mut soil = Soil::new(&cfg, &Machine::jd47()).unwrap();
     line(&mut soil, [2.9, GROUND - 0.3], [-0.3, -0.1], 0.0, 2.0, 4.0, DT);
     assert!(soil.removed_m3() > 0.0);
     soil.reset();
@@ -109,7 +109,7 @@ fn reset_restores_the_initial_site() {
 #[test]
 fn outside_the_trench_sector_there_is_no_soil() {
     let cfg = SoilConfig::default();
-    let mut soil = Soil::new(&cfg).unwrap();
+    let mut soil = Soil::new(&cfg, &Machine::jd47()).unwrap();
     let s = line(&mut soil, [2.0, GROUND - 0.2], [-0.2, -0.1], 0.6, 2.0, 1.0, DT);
     assert!(s.iter().all(|x| !x.w.in_soil && x.w.total() == henre_soil::Wrench::ZERO));
     assert_eq!(soil.removed_m3(), 0.0);
@@ -133,7 +133,7 @@ proptest! {
     ) {
         let mut cfg = SoilConfig::default();
         cfg.objects.planes = random_planes(seed, 3, &PlacementRegion::default());
-        let mut soil = Soil::new(&cfg).unwrap();
+        let mut soil = Soil::new(&cfg, &Machine::jd47()).unwrap();
         let n_seg = (seg_s / DT) as usize;
         let mut pile_prev = 0.0;
         for w in wps.windows(2) {
@@ -146,7 +146,7 @@ proptest! {
                 prop_assert!(out.total().as_array().iter().all(|x| x.is_finite()));
                 prop_assert!(soil.volume_balance_error_m3().abs() < 1e-12,
                     "balance {}", soil.volume_balance_error_m3());
-                prop_assert!(soil.bucket_m3() >= 0.0 && soil.bucket_m3() <= cfg.bucket.capacity_m3 + 1e-15);
+                prop_assert!(soil.bucket_m3() >= 0.0 && soil.bucket_m3() <= bucket().capacity_m3 + 1e-15);
                 prop_assert!(soil.pile_m3() >= pile_prev);
                 pile_prev = soil.pile_m3();
             }

@@ -104,7 +104,7 @@ pub fn run_trial(machine: &Machine, cfg: &TrialConfig) -> Result<(TrialMetrics, 
     let mut soil_cfg = SoilConfig::default();
     soil_cfg.objects.planes = cfg.objects.clone();
     soil_cfg.validate().map_err(|e| DigError::Config(format!("soil: {e}")))?;
-    let mut soil = Soil::new(&soil_cfg).map_err(|e| DigError::Config(format!("soil: {e}")))?;
+    let mut soil = Soil::new(&soil_cfg, machine).map_err(|e| DigError::Config(format!("soil: {e}")))?;
     let mut plant = PlantConfig::with_fidelity(cfg.fidelity);
     plant.initial.actuators =
         Some(start_actuators(machine, &DigParams::default()).map_err(|e| DigError::Config(e.to_string()))?);

@@ -348,7 +348,7 @@ pub fn compare_while_digging(
     let planner = PlannerConfig { force_params: Some(params.clone()), ..PlannerConfig::default() };
     let cfg = LoopConfig { plant, planner, ..LoopConfig::default() };
     let mut cl = ClosedLoop::new(&cfg, machine, seed)?;
-    let mut soil = Soil::new(&SoilConfig::default()).map_err(|e| IdentifyError::Soil(e.to_string()))?;
+    let mut soil = Soil::new(&SoilConfig::default(), machine).map_err(|e| IdentifyError::Soil(e.to_string()))?;
     let mut script = DigScript::new(&dig, &soil);
     let lc = LoadCell::new(machine);
     let steps = (duration_s / henre_closed_loop::chain::PERIOD_S).round() as u64;

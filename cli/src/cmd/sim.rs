@@ -430,7 +430,7 @@ fn dig_run(args: &RunArgs) -> anyhow::Result<serde_json::Value> {
         }
         None => henre_sim_plant::soil::SoilConfig::default(),
     };
-    let mut soil = henre_sim_plant::soil::Soil::new(&soil_cfg).context("soil config")?;
+    let mut soil = henre_sim_plant::soil::Soil::new(&soil_cfg, &machine).context("soil config")?;
     let mut cfg = build_config(&args.plant, &args.config, &args.effects, &args.regulator)?;
     cfg.initial.actuators = Some(start);
     let effects = cfg.effects()?;

@@ -1,7 +1,13 @@
 //! Shared helpers for the soil tests: kinematic drives of the tip.
 #![allow(dead_code)]
 
-use henre_soil::{Soil, SoilConfig, SoilWrench, TipKinematics};
+pub use henre_machine::Machine;
+use henre_soil::{BucketGeometry, Soil, SoilConfig, SoilWrench, TipKinematics};
+
+/// The bucket the soil tests dig with: the JD 47 machine file's.
+pub fn bucket() -> BucketGeometry {
+    Machine::jd47().bucket
+}
 
 pub const GROUND: f64 = -0.356;
 pub const DT: f64 = 1e-3;
