@@ -36,6 +36,7 @@
 
 use std::path::PathBuf;
 
+use henre_haptic::paths::plane_pose;
 use henre_machine::{ControlPoint, Machine, TaskPose};
 use henre_sim_plant::{EffectId, Fidelity, NoEnvironment, PlantConfig, Regulator};
 use henre_supervisor::{RegulatorMode, ReliefMap, SupervisorConfig};
@@ -207,8 +208,8 @@ fn idle_speed(machine: &Machine) -> f64 {
 
 /// Fast diagonal cycles of the wrist: out-and-down (boom lowers, stick opens) and back.
 fn diagonal_cycles() -> TaskPath {
-    let a = [1.60, 0.60];
-    let b = [2.05, 0.20];
+    let a = plane_pose([1.60, 0.60]);
+    let b = plane_pose([2.05, 0.20]);
     let legs = [
         Leg::Hold { at: a, duration_s: 0.5 },
         Leg::Line { from: a, to: b, duration_s: 8.0 },

@@ -4,22 +4,21 @@
 //! the haptic work later), or a cylinder-space [`CylinderCommand`] that bypasses the planner
 //! (single-cylinder tests: boom sine, direction change, ramps).
 //!
-//! Paths (SPEC §4, §4.4.4, Fig. 4.35): **Elbow** — wrist from (r, z) = (210, 60) cm down to
-//! (210, 20) cm, then in to (140, 20) cm, each leg 5 s; **Arc** — a quarter circle of radius
-//! 40 cm about (170, 20) cm from (210, 20) to (170, 60) cm in 5 s. Every leg is a
-//! minimum-jerk profile s(τ) = 10τ³ − 15τ⁴ + 6τ⁵ (in angle for the arc); θ = 0 (swing unused) and
-//! φ constant at [`PATH_PHI_RAD`], feasible along both paths for the JD 47 machine file.
-
-use std::f64::consts::FRAC_PI_2;
+//! Paths (SPEC §4, §4.4.4, Fig. 4.35): the Elbow and the Arc, θ = 0 and φ constant at
+//! [`PATH_PHI_RAD`]. Their legs ([`Leg`], minimum jerk, or at rest) and geometry have one
+//! definition, in `henre_haptic::paths` (the scripted device plays the same paths);
+//! [`TaskPath`] adds the closed loop's side: a name, hold legs, θ and φ held constant, position
+//! or rate mode, and the path clock of [`crate::time_scaling`].
 
 use henre_shared_types::{
     CylinderCommand, CylinderMode, HapticCommand, HapticFeedback, MotionMode, SampleHeader, SensorFrame, ServiceId,
     ValveCommand, haptic_flags,
 };
 
-/// Absolute bucket angle held along the Elbow and Arc paths (rad): 1.2 rad (68.8°) keeps θ4 at
-/// least 60° inside its software limits along both paths (θ2, θ3 at least 5°).
-pub const PATH_PHI_RAD: f64 = 1.2;
+/// Absolute bucket angle held along the Elbow and Arc paths (rad), and the legs of a path:
+/// the one definition in `henre_haptic::paths`.
+pub use henre_haptic::paths::{Leg, Legs, MAX_LEGS, PATH_PHI_RAD};
+use henre_haptic::paths::{plane_pose, spec};
 
 /// One tick's command.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -75,57 +74,12 @@ pub struct TimeScaleState {
 /// scripted paths use.
 pub use henre_haptic::paths::min_jerk;
 
-/// One leg of a task-space path in the r–z plane.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub enum Leg {
-    /// Straight line from `from` to `to` (m) in `duration_s`, minimum jerk.
-    Line { from: [f64; 2], to: [f64; 2], duration_s: f64 },
-    /// Circular arc about `centre` with `radius_m` from angle `a0` to `a1` (rad, from +r towards
-    /// +z), minimum jerk in angle.
-    Arc { centre: [f64; 2], radius_m: f64, a0: f64, a1: f64, duration_s: f64 },
-    /// Stand still at `at` for `duration_s`.
-    Hold { at: [f64; 2], duration_s: f64 },
-}
-
-impl Leg {
-    pub fn duration_s(&self) -> f64 {
-        match *self {
-            Leg::Line { duration_s, .. } | Leg::Arc { duration_s, .. } | Leg::Hold { duration_s, .. } => duration_s,
-        }
-    }
-
-    /// Position (r, z) and velocity (ṙ, ż) at `t` into the leg.
-    pub fn at(&self, t: f64) -> ([f64; 2], [f64; 2]) {
-        match *self {
-            Leg::Line { from, to, duration_s } => {
-                let (s, ds) = min_jerk(t / duration_s);
-                let d = [to[0] - from[0], to[1] - from[1]];
-                let rate = if (0.0..=duration_s).contains(&t) { ds / duration_s } else { 0.0 };
-                ([from[0] + s * d[0], from[1] + s * d[1]], [rate * d[0], rate * d[1]])
-            }
-            Leg::Arc { centre, radius_m, a0, a1, duration_s } => {
-                let (s, ds) = min_jerk(t / duration_s);
-                let a = a0 + s * (a1 - a0);
-                let rate = if (0.0..=duration_s).contains(&t) { ds / duration_s * (a1 - a0) } else { 0.0 };
-                let (sa, ca) = a.sin_cos();
-                ([centre[0] + radius_m * ca, centre[1] + radius_m * sa], [-radius_m * sa * rate, radius_m * ca * rate])
-            }
-            Leg::Hold { at, .. } => (at, [0.0, 0.0]),
-        }
-    }
-}
-
-/// Maximum number of legs of a [`TaskPath`] (fixed storage: no allocation per tick).
-pub const MAX_LEGS: usize = 16;
-
 /// A scripted task-space path of the bucket wrist (proximal control point), θ and φ constant,
 /// sent in coordinated position mode with the handle engaged.
 #[derive(Clone, Debug, PartialEq)]
 pub struct TaskPath {
     name: &'static str,
-    legs: [Option<Leg>; MAX_LEGS],
-    starts: [f64; MAX_LEGS],
-    duration_s: f64,
+    legs: Legs,
     pub theta_rad: f64,
     pub phi_rad: f64,
     /// How the path is sent: coordinated position mode (default: pose + velocity, the planner
@@ -135,17 +89,11 @@ pub struct TaskPath {
 }
 
 impl TaskPath {
-    /// A path from legs (at most [`MAX_LEGS`]; extra legs are ignored).
+    /// A path from legs (at most [`MAX_LEGS`]; extra legs are ignored) in the r–z plane: their θ
+    /// and φ are held at `theta_rad`, `phi_rad` ([`Leg::in_plane`]).
     pub fn new(name: &'static str, legs: &[Leg], theta_rad: f64, phi_rad: f64) -> Self {
-        let mut l = [None; MAX_LEGS];
-        let mut starts = [0.0; MAX_LEGS];
-        let mut t = 0.0;
-        for (i, leg) in legs.iter().take(MAX_LEGS).enumerate() {
-            l[i] = Some(*leg);
-            starts[i] = t;
-            t += leg.duration_s();
-        }
-        Self { name, legs: l, starts, duration_s: t, theta_rad, phi_rad, mode: MotionMode::Position }
+        let legs = Legs::new(legs).in_plane(theta_rad, phi_rad);
+        Self { name, legs, theta_rad, phi_rad, mode: MotionMode::Position }
     }
 
     /// The same path sent in resolved rate mode (see [`TaskPath::mode`]).
@@ -156,43 +104,27 @@ impl TaskPath {
 
     /// SPEC §4 Elbow: (210, 60) → (210, 20) → (140, 20) cm, 5 s per leg, then `hold_s` at rest.
     pub fn elbow(hold_s: f64) -> Self {
-        Self::elbow_timed("elbow", 5.0, 5.0, hold_s)
+        Self::elbow_timed("elbow", spec::LEG_S, spec::LEG_S, hold_s)
     }
 
     /// The Elbow with its own leg durations (down, in).
     pub fn elbow_timed(name: &'static str, down_s: f64, in_s: f64, hold_s: f64) -> Self {
-        let legs = [
-            Leg::Line { from: [2.10, 0.60], to: [2.10, 0.20], duration_s: down_s },
-            Leg::Line { from: [2.10, 0.20], to: [1.40, 0.20], duration_s: in_s },
-            Leg::Hold { at: [1.40, 0.20], duration_s: hold_s },
-        ];
-        Self::new(name, &legs, 0.0, PATH_PHI_RAD)
+        let [down, inn] = spec::elbow(down_s, in_s);
+        let hold = Leg::Hold { at: plane_pose(spec::ELBOW_RZ_M[2]), duration_s: hold_s };
+        Self::new(name, &[down, inn, hold], 0.0, PATH_PHI_RAD)
     }
 
     /// SPEC §4 Arc: quarter circle r = 40 cm about (170, 20) cm from (210, 20) to (170, 60) cm in
     /// 5 s, then `hold_s` at rest.
     pub fn arc(hold_s: f64) -> Self {
-        let legs = [
-            Leg::Arc { centre: [1.70, 0.20], radius_m: 0.40, a0: 0.0, a1: FRAC_PI_2, duration_s: 5.0 },
-            Leg::Hold { at: [1.70, 0.60], duration_s: hold_s },
-        ];
-        Self::new("arc", &legs, 0.0, PATH_PHI_RAD)
+        let hold = Leg::Hold { at: plane_pose(spec::ARC_END_RZ_M), duration_s: hold_s };
+        Self::new("arc", &[spec::arc(spec::LEG_S), hold], 0.0, PATH_PHI_RAD)
     }
 
-    /// Wrist position and velocity at `t` (clamped to the path's ends).
+    /// Wrist position (r, z) and velocity (ṙ, ż) at `t` (clamped to the path's ends).
     pub fn at(&self, t: f64) -> ([f64; 2], [f64; 2]) {
-        let mut last = None;
-        for (leg, &start) in self.legs.iter().zip(&self.starts) {
-            let Some(leg) = leg else { break };
-            if t < start + leg.duration_s() {
-                return leg.at((t - start).max(0.0));
-            }
-            last = Some((leg, start));
-        }
-        match last {
-            Some((leg, start)) => (leg.at(leg.duration_s() + (t - start - leg.duration_s()).max(0.0)).0, [0.0; 2]),
-            None => ([0.0; 2], [0.0; 2]),
-        }
+        let (p, v) = self.legs.at(t);
+        ([p[1], p[2]], [v[1], v[2]])
     }
 
     /// The start (r, z) of the path.
@@ -206,7 +138,7 @@ impl CommandSource for TaskPath {
         self.name
     }
     fn duration_s(&self) -> f64 {
-        self.duration_s
+        self.legs.duration_s()
     }
     fn command(&mut self, t_s: f64, _sensors: &SensorFrame, _feedback: &HapticFeedback) -> SourceCommand {
         let (p, v) = self.at(t_s);
@@ -390,6 +322,24 @@ mod tests {
         }
         let (p, _) = a.at(5.0);
         assert!((p[0] - 1.70).abs() < 1e-12 && (p[1] - 0.60).abs() < 1e-12);
+    }
+
+    #[test]
+    fn elbow_and_arc_are_the_scripted_devices() {
+        use henre_haptic::paths::ScriptedPath;
+        // the same legs: closed-loop's paths (with their hold) and the haptic service's scripted
+        // paths (with their lead-in) give the same pose and velocity along the SPEC legs
+        for (ours, scripted) in
+            [(TaskPath::elbow(1.0), ScriptedPath::elbow(0.0)), (TaskPath::arc(1.0), ScriptedPath::arc(0.0))]
+        {
+            let mut t = 0.0005;
+            while t < scripted.duration_s() {
+                let ((p, v), (q, w)) = (ours.at(t), scripted.at(t));
+                assert_eq!((p, v), ([q[1], q[2]], [w[1], w[2]]), "{} at {t}", ours.name());
+                assert_eq!([ours.theta_rad, ours.phi_rad], [q[0], q[3]]);
+                t += 0.0137;
+            }
+        }
     }
 
     #[test]
