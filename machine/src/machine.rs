@@ -364,6 +364,11 @@ impl Machine {
         })
     }
 
+    /// The machine a deployment names (`Some(file)`) or the embedded JD 47 (`None`).
+    pub fn from_file_or_jd47(path: Option<&Path>) -> Result<Machine, MachineError> {
+        path.map_or_else(|| Ok(Machine::jd47()), Machine::from_file)
+    }
+
     /// The same machine with other software limits, validated again.
     pub fn with_limits(&self, limits: JointLimits) -> Result<Machine, MachineError> {
         let mut m = self.clone();
