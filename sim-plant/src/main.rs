@@ -20,7 +20,7 @@ use std::path::PathBuf;
 
 use anyhow::Context;
 use henre_machine::{ControlPoint, Machine, TaskPose};
-use henre_runtime::Runtime;
+use henre_runtime::{Runtime, config_error, usage_error};
 use henre_shared_types::{PlantInputs, PlantTruth, SensorFrame, ServiceId};
 use henre_sim_plant::soil::{Soil, SoilConfig};
 use henre_sim_plant::{Environment, Fidelity, NoEnvironment, Plant, PlantConfig};
@@ -122,10 +122,14 @@ fn parse_args(args: &[String]) -> anyhow::Result<Option<PathBuf>> {
     while let Some(a) = it.next() {
         match a.as_str() {
             "--summary-out" => {
-                let p = it.next().context("henre-sim-plant: --summary-out needs a file")?;
+                let p = it.next().ok_or_else(|| usage_error("henre-sim-plant: --summary-out needs a file"))?;
                 summary = Some(PathBuf::from(p));
             }
-            _ => anyhow::bail!("henre-sim-plant: unknown option {a:?} (known: --summary-out FILE)"),
+            _ => {
+                return Err(
+                    usage_error(format!("henre-sim-plant: unknown option {a:?} (known: --summary-out FILE)")).into()
+                );
+            }
         }
     }
     Ok(summary)
@@ -137,9 +141,9 @@ fn soil_config(rt: &Runtime, scenario: &str) -> anyhow::Result<SoilConfig> {
         return Ok(SoilConfig::default());
     }
     let p = rt.file.resolve(std::path::Path::new(scenario));
-    let text =
-        std::fs::read_to_string(&p).with_context(|| format!("[sim-plant] scenario: soil config {}", p.display()))?;
-    SoilConfig::from_toml_str(&text).with_context(|| format!("[sim-plant] scenario: soil config {}", p.display()))
+    let origin = format!("[sim-plant] scenario: soil config {}", p.display());
+    let text = std::fs::read_to_string(&p).map_err(|e| config_error(origin.clone(), e))?;
+    SoilConfig::from_toml_str(&text).map_err(|e| config_error(origin, e).into())
 }
 
 fn main() -> std::process::ExitCode {
@@ -154,8 +158,9 @@ fn run() -> anyhow::Result<()> {
     let mut config = match &section.config {
         Some(p) => {
             let p = rt.file.resolve(p);
-            let text = std::fs::read_to_string(&p).with_context(|| format!("plant config {}", p.display()))?;
-            PlantConfig::from_toml(&text).with_context(|| format!("plant config {}", p.display()))?
+            let origin = format!("[sim-plant] config {}", p.display());
+            let text = std::fs::read_to_string(&p).map_err(|e| config_error(origin.clone(), e))?;
+            PlantConfig::from_toml(&text).map_err(|e| config_error(origin, e))?
         }
         None => PlantConfig::default(),
     };
@@ -163,24 +168,23 @@ fn run() -> anyhow::Result<()> {
         plant_host::Fidelity::Reduced => Fidelity::Reduced,
         plant_host::Fidelity::Hifi => Fidelity::Hifi,
     };
-    let machine = match rt.file.machine_path() {
-        Some(p) => Machine::from_file(&p).with_context(|| format!("machine file {}", p.display()))?,
-        None => Machine::jd47(),
-    };
+    let machine =
+        Machine::from_file_or_jd47(rt.file.machine_path().as_deref()).map_err(|e| config_error("machine file", e))?;
     if let Some(p) = section.initial_wrist_pose {
         let pose = TaskPose::new(p[0], p[1], p[2], p[3]);
         let sol = machine
             .constrained_inverse(&pose, ControlPoint::Proximal)
-            .map_err(|e| anyhow::anyhow!("[sim-plant] initial_wrist_pose {p:?}: {e}"))?;
+            .map_err(|e| config_error("[sim-plant] initial_wrist_pose", format!("{p:?}: {e}")))?;
         if sol.active != 0 {
-            anyhow::bail!(
-                "[sim-plant] initial_wrist_pose {p:?} is outside the workspace (constraint bits {:#x})",
-                sol.active
-            );
+            return Err(config_error(
+                "[sim-plant] initial_wrist_pose",
+                format!("{p:?} is outside the workspace (constraint bits {:#x})", sol.active),
+            )
+            .into());
         }
         let y = machine
             .try_actuators_from_joints(&sol.joints)
-            .map_err(|e| anyhow::anyhow!("[sim-plant] initial_wrist_pose {p:?}: {e}"))?;
+            .map_err(|e| config_error("[sim-plant] initial_wrist_pose", format!("{p:?}: {e}")))?;
         config.initial.actuators = Some(y);
     }
     let scenario = section.scenario.clone().unwrap_or_else(|| "free".into());
@@ -191,9 +195,13 @@ fn run() -> anyhow::Result<()> {
             let soil = Soil::new(&cfg, &machine).with_context(|| format!("[sim-plant] scenario {s:?}: soil model"))?;
             (Env::Soil(Box::new(soil)), cfg.objects.planes.len())
         }
-        other => anyhow::bail!(
-            "[sim-plant] scenario {other:?} is unknown (known: \"free\", \"soil\", or a soil config file *.toml)"
-        ),
+        other => {
+            return Err(config_error(
+                "[sim-plant] scenario",
+                format!("{other:?} is unknown (known: \"free\", \"soil\", or a soil config file *.toml)"),
+            )
+            .into());
+        }
     };
     let plant = Plant::new(&config, &machine, section.seed).context("building the plant")?;
     tracing::info!(fidelity = ?section.fidelity, seed = section.seed, scenario = ?section.scenario, "sim-plant");
