@@ -5,8 +5,10 @@
 //! the boom.
 //!
 //! `cargo run -p henre-closed-loop --example dir_study -- SCENARIO [kq=K] [wf=HZ] [zeta=Z] [kp=K]
-//! [ponly] [ovr=PA] [seed=N] [pump=FRACTION [hydromech]] [nolim]` (`ovr=`: `overrun_gain_schedule_pa`;
-//! `pump=`: engine speed as a fraction of rated, `hydromech`: the PVG's LS regulator with it). Panics on bad arguments.
+//! [ponly] [ovr=PA] [lff=TAU] [step=TICKS] [seed=N] [pump=FRACTION [hydromech]] [nolim]`
+//! (`ovr=`: `overrun_gain_schedule_pa`; `lff=`: `overrun_flow_gain_tau_s`; `step=`: window stride,
+//! default 100 ticks; `pump=`: engine speed as a fraction of rated, `hydromech`: the PVG's LS
+//! regulator with it). Panics on bad arguments.
 use henre_closed_loop::scenario::{Controller, RegulatorChoice, ScenarioRequest, run_scenario};
 use henre_machine::Machine;
 use henre_sim_plant::Fidelity;
@@ -33,6 +35,9 @@ fn main() {
         }
         if let Some(v) = a.strip_prefix("kp=") {
             sup.k_p = v.parse().unwrap();
+        }
+        if let Some(v) = a.strip_prefix("lff=") {
+            sup.overrun_flow_gain_tau_s = Some(v.parse().unwrap());
         }
         if let Some(v) = a.strip_prefix("ovr=") {
             sup.overrun_gain_schedule_pa = Some(v.parse().unwrap());
@@ -81,6 +86,7 @@ fn main() {
     let s = &o.samples;
     let n = 200;
     let ang = |a: [f64; 2], b: [f64; 2]| (a[0] * b[1] - a[1] * b[0]).atan2(a[0] * b[0] + a[1] * b[1]).to_degrees();
+    let stride: usize = args.iter().find_map(|a| a.strip_prefix("step=")).map_or(100, |v| v.parse().unwrap());
     let mut k = n;
     while k < s.len() {
         let x = &s[k];
@@ -120,6 +126,6 @@ fn main() {
                 x.p_r[1] * 1e-6
             );
         }
-        k += 100;
+        k += stride;
     }
 }

@@ -179,6 +179,12 @@ pub struct SupervisorConfig {
     /// (Pa) the flow error into G_CQ is divided by the meter-out orifice's excess flow gain
     /// (`supervisor::overrun_gain`). `None` (default) = off. Range (0, 5e6].
     pub overrun_gain_schedule_pa: Option<f64>,
+    /// Overrunning-load flow gain (boom/stick/bucket): the valve input Q_in is divided by
+    /// f̂ = max(1, (A_in/A_out)·√(P_L/ΔP_margin)), P_L the load pressure at the meter-out port
+    /// from the port pressures low-passed with this time constant (s)
+    /// (`supervisor::load_flow_gain`); needs `pressure_compensated` (the cap and rod pressures
+    /// become required channels). `None` (default) = off. Range [0.005, 10] s.
+    pub overrun_flow_gain_tau_s: Option<f64>,
     /// Relief-valve map; absent → [`ReliefMap::nominal`] (Fig. 4.13–4.14) until calibrated.
     pub relief_map: Option<ReliefMap>,
 }
@@ -199,6 +205,7 @@ impl Default for SupervisorConfig {
             pressure_compensated: true,
             min_orifice_dp_pa: 0.3e6,
             overrun_gain_schedule_pa: None,
+            overrun_flow_gain_tau_s: None,
             relief_map: None,
         }
     }
@@ -300,6 +307,16 @@ impl SupervisorConfig {
         )?;
         if let Some(p) = self.overrun_gain_schedule_pa {
             check("overrun_gain_schedule_pa", p, p > 0.0 && p <= 5e6, "(0, 5e6] Pa")?;
+        }
+        if let Some(t) = self.overrun_flow_gain_tau_s {
+            check("overrun_flow_gain_tau_s", t, (0.005..=10.0).contains(&t), "[0.005, 10] s")?;
+            // the gain is derived for compensated sections (meter-in at ΔP_margin)
+            check(
+                "pressure_compensated",
+                f64::from(u8::from(self.pressure_compensated)),
+                self.pressure_compensated,
+                "{true} while overrun_flow_gain_tau_s is set",
+            )?;
         }
         if let Some(m) = &self.relief_map {
             m.validate()?;

@@ -105,6 +105,8 @@ struct Actuator {
     map: FlowToSpool,
     max_speed: f64,
     rated_flow_m3s: f64,
+    /// P_r A_r − P_c A_c low-passed (N): the load force the oil holds (overrun flow gain).
+    load_force_n: f64,
 }
 
 /// The hydraulic supervisor. See the module docs.
@@ -122,6 +124,8 @@ pub struct Supervisor {
     k_p: f64,
     /// Meter-in pressure below which the overrunning-load gain schedule acts (off if `None`).
     overrun_pa: Option<f64>,
+    /// Low-pass coefficient T/(τ + T) of the load force for the overrun flow gain (off if `None`).
+    overrun_ff_alpha: Option<f64>,
     needs_init: bool,
     faults: FaultCounts,
     trace: CycleTrace,
@@ -146,6 +150,29 @@ fn overrun_gain(v_star: f64, p_cap: f64, p_rod: f64, ar: CylinderAreas, margin_p
     let f = ratio * (p_out.max(0.0) / margin_pa).sqrt();
     let w = (1.0 - p_in / threshold_pa).clamp(0.0, 1.0);
     if f > 1.0 && f.is_finite() { 1.0 + w * (f - 1.0) } else { 1.0 }
+}
+
+/// Overrunning-load flow gain (config `overrun_flow_gain_tau_s`): with the load force the oil
+/// holds, F = P_r A_r − P_c A_c (low-passed), a cylinder moving with the load (extending with
+/// F > 0, retracting with F < 0) empties its meter-out chamber against P_L = |F|/A_out while the
+/// meter-in port sits near 0 once the load overruns. Steady state of the two orifices of the same
+/// K_q(x): the meter-in alone would give A_in v = K_q(x)√ΔP_margin, the meter-out gives
+/// A_out v = K_q(x)√P_L, so the cylinder moves f = max(1, (A_in/A_out)√(P_L/ΔP_margin)) times
+/// faster than the compensated map assumes. The valve input is divided by f̂ so the loop sees its
+/// design gain; the load force is low-passed so the orifice's own damping of the oil-column
+/// mode (∂Q/∂P) is kept — an instantaneous f would make the meter-out an ideal flow source.
+#[inline]
+fn load_flow_gain(v_star: f64, load_force_n: f64, ar: CylinderAreas, margin_pa: f64) -> f64 {
+    if v_star == 0.0 || !(margin_pa > 0.0) || !load_force_n.is_finite() {
+        return 1.0;
+    }
+    let (p_l, ratio) = if v_star > 0.0 {
+        (load_force_n / ar.rod_m2, ar.cap_m2 / ar.rod_m2)
+    } else {
+        (-load_force_n / ar.cap_m2, ar.rod_m2 / ar.cap_m2)
+    };
+    let f = ratio * (p_l.max(0.0) / margin_pa).sqrt();
+    if f > 1.0 && f.is_finite() { f } else { 1.0 }
 }
 
 fn machine_err(field: &'static str, value: f64, why: &'static str) -> SupervisorError {
@@ -215,6 +242,7 @@ impl Supervisor {
                 map: FlowToSpool::new(valve, config.pressure_compensated, config.min_orifice_dp_pa),
                 max_speed: config.max_speed[i],
                 rated_flow_m3s: valve.rated_flow_m3s,
+                load_force_n: 0.0,
             })
         };
         let actuators = [build(0)?, build(1)?, build(2)?, build(3)?];
@@ -244,6 +272,7 @@ impl Supervisor {
             compensated: config.pressure_compensated,
             k_p: config.k_p,
             overrun_pa: config.overrun_gain_schedule_pa,
+            overrun_ff_alpha: config.overrun_flow_gain_tau_s.map(|tau| t / (tau + t)),
             needs_init: true,
             faults: FaultCounts::default(),
             trace: CycleTrace::default(),
@@ -292,6 +321,9 @@ impl Supervisor {
         if !self.compensated {
             bits |= sensor_bits::SUPPLY_PRESSURE;
         }
+        if self.overrun_ff_alpha.is_some() {
+            bits |= sensor_bits::CAP_PRESSURE | sensor_bits::ROD_PRESSURE;
+        }
         bits
     }
 
@@ -326,9 +358,16 @@ impl Supervisor {
             return self.neutral_command();
         }
         if self.needs_init {
-            for (a, &y) in self.actuators.iter_mut().zip(&sensors.position) {
-                a.filter.reset(y);
+            for (i, a) in self.actuators.iter_mut().enumerate() {
+                a.filter.reset(sensors.position[i]);
                 a.compensator.reset();
+                a.load_force_n = match a.vel2flow {
+                    Vel2Flow::Cylinder(ar) => {
+                        let f = sensors.rod_pressure_pa[i] * ar.rod_m2 - sensors.cap_pressure_pa[i] * ar.cap_m2;
+                        if f.is_finite() { f } else { 0.0 }
+                    }
+                    Vel2Flow::Swing(_) => 0.0,
+                };
             }
             self.needs_init = false;
         }
@@ -398,8 +437,20 @@ impl Supervisor {
             }
             let limits = FlowLimits::for_direction(tr.v_dc_star[i], a.rated_flow_m3s, a.rated_flow_m3s);
             let q_in = a.compensator.step(e_q, q_cmd, limits);
-            let sc =
-                a.map.command(q_in, sensors.supply_pressure_pa, sensors.cap_pressure_pa[i], sensors.rod_pressure_pa[i]);
+            let mut q_valve = q_in;
+            if let (Some(alpha), Vel2Flow::Cylinder(ar)) = (self.overrun_ff_alpha, a.vel2flow) {
+                let f_now = sensors.rod_pressure_pa[i] * ar.rod_m2 - sensors.cap_pressure_pa[i] * ar.cap_m2;
+                if f_now.is_finite() {
+                    a.load_force_n += alpha * (f_now - a.load_force_n);
+                }
+                q_valve /= load_flow_gain(tr.v_dc_star[i], a.load_force_n, ar, a.map.valve().compensator_margin_pa);
+            }
+            let sc = a.map.command(
+                q_valve,
+                sensors.supply_pressure_pa,
+                sensors.cap_pressure_pa[i],
+                sensors.rod_pressure_pa[i],
+            );
             tr.q_cmd_m3s[i] = q_cmd;
             tr.q_in_m3s[i] = q_in;
             tr.spool_m[i] = sc.spool_m;
@@ -451,6 +502,48 @@ mod overrun_tests {
         assert!((g - 0.75 * 2.0).abs() < 1e-9, "{g}");
         // non-finite pressures never give a non-finite divisor
         assert!(overrun_gain(0.01, f64::NAN, f64::NAN, ar, 1e6, th).is_finite());
+    }
+
+    #[test]
+    fn load_flow_gain_is_the_meter_out_excess_from_the_load_pressure() {
+        let m = Machine::jd47();
+        let c = m.cylinder(CylinderId::Boom);
+        let ar = CylinderAreas { cap_m2: c.cap_area_m2, rod_m2: c.rod_area_m2 };
+        // boom at rest holding its weight with trapped pressures P_c 1.3, P_r 4.6 MPa: the load
+        // pressure referred to the rod, P_r − P_c A_c/A_r = 4.6 − 1.3·4/3 ≈ 2.87 MPa, is what the
+        // rod holds once it lowers with the cap at 0 — the same gain at rest and moving
+        let at_rest = 4.6e6 * ar.rod_m2 - 1.3e6 * ar.cap_m2;
+        let moving = (4.6e6 - 1.3e6 * ar.cap_m2 / ar.rod_m2) * ar.rod_m2 - 0.0 * ar.cap_m2;
+        assert!((at_rest - moving).abs() < 1e-6 * at_rest.abs());
+        let f = load_flow_gain(0.01, at_rest, ar, 1e6);
+        let p_l = 4.6 - 1.3 * ar.cap_m2 / ar.rod_m2;
+        assert!((f - ar.cap_m2 / ar.rod_m2 * p_l.sqrt()).abs() < 1e-9, "{f}");
+        assert!(f > 2.0 && f < 2.5);
+        // raising (retracting, the rod side lifts the weight: the load opposes) and at rest: 1
+        assert_eq!(load_flow_gain(-0.01, at_rest, ar, 1e6), 1.0);
+        assert_eq!(load_flow_gain(0.0, at_rest, ar, 1e6), 1.0);
+        // a load pressure below ΔP_margin (A_r/A_c)² the meter-in governs: 1
+        let small = 0.5e6 * (ar.rod_m2 / ar.cap_m2).powi(2) * ar.rod_m2;
+        assert_eq!(load_flow_gain(0.01, small, ar, 1e6), 1.0);
+        // retracting with the load pulling in (cap holds it): (A_r/A_c)√(P_c/ΔP)
+        let pulled_in = -4.0e6 * ar.cap_m2;
+        assert!((load_flow_gain(-0.01, pulled_in, ar, 1e6) - 0.75 * 2.0).abs() < 1e-9);
+        assert_eq!(load_flow_gain(0.01, f64::NAN, ar, 1e6), 1.0);
+        assert_eq!(load_flow_gain(0.01, at_rest, ar, 0.0), 1.0);
+    }
+
+    #[test]
+    fn overrun_flow_gain_is_validated() {
+        let mut c = SupervisorConfig { overrun_flow_gain_tau_s: Some(0.0), ..SupervisorConfig::default() };
+        assert!(c.validate().unwrap_err().to_string().contains("overrun_flow_gain_tau_s"));
+        c.overrun_flow_gain_tau_s = Some(f64::NAN);
+        assert!(c.validate().is_err());
+        c.overrun_flow_gain_tau_s = Some(0.3);
+        assert!(c.validate().is_ok());
+        c.pressure_compensated = false;
+        assert!(c.validate().unwrap_err().to_string().contains("pressure_compensated"));
+        let t = SupervisorConfig::from_toml_str("overrun_flow_gain_tau_s = 0.3\n").unwrap();
+        assert_eq!(t.overrun_flow_gain_tau_s, Some(0.3));
     }
 
     #[test]
