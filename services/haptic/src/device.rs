@@ -1,7 +1,7 @@
 //! The device abstraction: what a handle gives ([`DeviceSample`]) and what it is told to
 //! display ([`DeviceDisplay`]), the [`HapticDevice`] trait the backends implement, and the
 //! **scripted** backend that plays a task-space path given as a function of time (the Elbow,
-//! Arc and dig paths are defined by their users; any `Fn(t) -> [θ, r, z, φ]` will do).
+//! Arc and dig paths of [`crate::paths`]; any `Fn(t) -> [θ, r, z, φ]` will do).
 //!
 //! Device frame (a PHANToM Omni's): x to the operator's right, y up, z towards the operator
 //! (m); the fourth entry is the handle roll (rad), which maps to the bucket angle φ.
