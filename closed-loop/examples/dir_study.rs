@@ -5,8 +5,9 @@
 //! the boom.
 //!
 //! `cargo run -p henre-closed-loop --example dir_study -- SCENARIO [kq=K] [wf=HZ] [zeta=Z] [kp=K]
-//! [ponly] [ovr=PA] [lff=TAU] [step=TICKS] [seed=N] [pump=FRACTION [hydromech]] [nolim]`
-//! (`ovr=`: `overrun_gain_schedule_pa`; `lff=`: `overrun_flow_gain_tau_s`; `step=`: window stride,
+//! [ponly] [ovr=PA] [lff=TAU] [dpf=K] [step=TICKS] [seed=N] [pump=FRACTION [hydromech]] [nolim]`
+//! (`ovr=`: `overrun_gain_schedule_pa`; `lff=`: `overrun_flow_gain_tau_s`; `dpf=`:
+//! `overrun_pressure_feedback_m3s_pa`; `step=`: window stride,
 //! default 100 ticks; `pump=`: engine speed as a fraction of rated, `hydromech`: the PVG's LS
 //! regulator with it). Panics on bad arguments.
 use henre_closed_loop::scenario::{Controller, RegulatorChoice, ScenarioRequest, run_scenario};
@@ -35,6 +36,9 @@ fn main() {
         }
         if let Some(v) = a.strip_prefix("kp=") {
             sup.k_p = v.parse().unwrap();
+        }
+        if let Some(v) = a.strip_prefix("dpf=") {
+            sup.overrun_pressure_feedback_m3s_pa = Some(v.parse().unwrap());
         }
         if let Some(v) = a.strip_prefix("lff=") {
             sup.overrun_flow_gain_tau_s = Some(v.parse().unwrap());

@@ -185,6 +185,14 @@ pub struct SupervisorConfig {
     /// (`supervisor::load_flow_gain`); needs `pressure_compensated` (the cap and rod pressures
     /// become required channels). `None` (default) = off. Range [0.005, 10] s.
     pub overrun_flow_gain_tau_s: Option<f64>,
+    /// Dynamic pressure feedback while the load overruns (boom/stick/bucket, needs
+    /// `overrun_flow_gain_tau_s`): ΔQ_in = −K · BP(P_L), P_L = P_c − P_r A_r/A_c, BP a first-order
+    /// high-pass and low-pass at `overrun_pressure_feedback_band_hz` — a flow–pressure coefficient
+    /// added at the meter-out-governed oil-column mode, none in steady state
+    /// (`supervisor::PressureFeedback`). K in m³/(s·Pa); `None` (default) = off. Range (0, 1e-9].
+    pub overrun_pressure_feedback_m3s_pa: Option<f64>,
+    /// Corners [high-pass, low-pass] of the pressure feedback's band (Hz), 0.05 ≤ lo < hi ≤ 100.
+    pub overrun_pressure_feedback_band_hz: [f64; 2],
     /// Relief-valve map; absent → [`ReliefMap::nominal`] (Fig. 4.13–4.14) until calibrated.
     pub relief_map: Option<ReliefMap>,
 }
@@ -206,6 +214,8 @@ impl Default for SupervisorConfig {
             min_orifice_dp_pa: 0.3e6,
             overrun_gain_schedule_pa: None,
             overrun_flow_gain_tau_s: None,
+            overrun_pressure_feedback_m3s_pa: None,
+            overrun_pressure_feedback_band_hz: [1.5, 5.0],
             relief_map: None,
         }
     }
@@ -316,6 +326,18 @@ impl SupervisorConfig {
                 f64::from(u8::from(self.pressure_compensated)),
                 self.pressure_compensated,
                 "{true} while overrun_flow_gain_tau_s is set",
+            )?;
+        }
+        if let Some(k) = self.overrun_pressure_feedback_m3s_pa {
+            check("overrun_pressure_feedback_m3s_pa", k, k > 0.0 && k <= 1e-9, "(0, 1e-9] m³/(s·Pa)")?;
+            let [lo, hi] = self.overrun_pressure_feedback_band_hz;
+            check("overrun_pressure_feedback_band_hz[0]", lo, (0.05..=100.0).contains(&lo), "[0.05, 100] Hz")?;
+            check("overrun_pressure_feedback_band_hz[1]", hi, hi > lo && hi <= 100.0, "(band[0], 100] Hz")?;
+            check(
+                "overrun_flow_gain_tau_s",
+                self.overrun_flow_gain_tau_s.unwrap_or(f64::NAN),
+                self.overrun_flow_gain_tau_s.is_some(),
+                "set (the pressure feedback acts while its f̂ > 1)",
             )?;
         }
         if let Some(m) = &self.relief_map {

@@ -107,6 +107,56 @@ struct Actuator {
     rated_flow_m3s: f64,
     /// P_r A_r − P_c A_c low-passed (N): the load force the oil holds (overrun flow gain).
     load_force_n: f64,
+    /// Band-passed load pressure for the overrun pressure feedback.
+    pressure_feedback: PressureFeedback,
+}
+
+/// Dynamic pressure feedback (config `overrun_pressure_feedback_m3s_pa`): the driving load
+/// pressure P_L = P_c − P_r A_r/A_c through a first-order high-pass (no steady-state action: the
+/// static load is the feed-forward's, `load_flow_gain`) and a first-order low-pass (the sensor
+/// noise and the spool stage's 40 Hz hold stay out). While the load overruns, the meter-out
+/// orifice alone sets the speed and damps the mass on the rod-side oil column only through its
+/// flow–pressure coefficient ∂Q/∂P = Q/(2P); ΔQ_in = −K · BP(P_L) adds K to it in the band of
+/// that mode (≈ 2–3 Hz on the JD 47 boom), classic dynamic pressure feedback. O(1), no memory.
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct PressureFeedback {
+    hp_coeff: f64,
+    lp_coeff: f64,
+    last_pa: f64,
+    hp_pa: f64,
+    band_pa: f64,
+}
+
+impl PressureFeedback {
+    fn new(band_hz: [f64; 2], period_s: f64) -> Self {
+        let tau_hp = 1.0 / (2.0 * std::f64::consts::PI * band_hz[0]);
+        let tau_lp = 1.0 / (2.0 * std::f64::consts::PI * band_hz[1]);
+        Self {
+            hp_coeff: tau_hp / (tau_hp + period_s),
+            lp_coeff: period_s / (tau_lp + period_s),
+            last_pa: 0.0,
+            hp_pa: 0.0,
+            band_pa: 0.0,
+        }
+    }
+
+    /// Start from a steady P_L (no output).
+    fn reset(&mut self, p_l: f64) {
+        self.last_pa = if p_l.is_finite() { p_l } else { 0.0 };
+        self.hp_pa = 0.0;
+        self.band_pa = 0.0;
+    }
+
+    /// One sample; a non-finite P_L is skipped. Returns the band-passed P_L (Pa).
+    #[inline]
+    fn step(&mut self, p_l: f64) -> f64 {
+        if p_l.is_finite() {
+            self.hp_pa = self.hp_coeff * (self.hp_pa + p_l - self.last_pa);
+            self.last_pa = p_l;
+            self.band_pa += self.lp_coeff * (self.hp_pa - self.band_pa);
+        }
+        self.band_pa
+    }
 }
 
 /// The hydraulic supervisor. See the module docs.
@@ -126,6 +176,8 @@ pub struct Supervisor {
     overrun_pa: Option<f64>,
     /// Low-pass coefficient T/(τ + T) of the load force for the overrun flow gain (off if `None`).
     overrun_ff_alpha: Option<f64>,
+    /// Gain K of the overrun pressure feedback (off if `None`).
+    pressure_feedback_k: Option<f64>,
     needs_init: bool,
     faults: FaultCounts,
     trace: CycleTrace,
@@ -243,6 +295,7 @@ impl Supervisor {
                 max_speed: config.max_speed[i],
                 rated_flow_m3s: valve.rated_flow_m3s,
                 load_force_n: 0.0,
+                pressure_feedback: PressureFeedback::new(config.overrun_pressure_feedback_band_hz, t),
             })
         };
         let actuators = [build(0)?, build(1)?, build(2)?, build(3)?];
@@ -273,6 +326,7 @@ impl Supervisor {
             k_p: config.k_p,
             overrun_pa: config.overrun_gain_schedule_pa,
             overrun_ff_alpha: config.overrun_flow_gain_tau_s.map(|tau| t / (tau + t)),
+            pressure_feedback_k: config.overrun_pressure_feedback_m3s_pa,
             needs_init: true,
             faults: FaultCounts::default(),
             trace: CycleTrace::default(),
@@ -368,6 +422,10 @@ impl Supervisor {
                     }
                     Vel2Flow::Swing(_) => 0.0,
                 };
+                if let Vel2Flow::Cylinder(ar) = a.vel2flow {
+                    a.pressure_feedback
+                        .reset(sensors.cap_pressure_pa[i] - sensors.rod_pressure_pa[i] * ar.rod_m2 / ar.cap_m2);
+                }
             }
             self.needs_init = false;
         }
@@ -443,7 +501,16 @@ impl Supervisor {
                 if f_now.is_finite() {
                     a.load_force_n += alpha * (f_now - a.load_force_n);
                 }
-                q_valve /= load_flow_gain(tr.v_dc_star[i], a.load_force_n, ar, a.map.valve().compensator_margin_pa);
+                let f = load_flow_gain(tr.v_dc_star[i], a.load_force_n, ar, a.map.valve().compensator_margin_pa);
+                if let Some(k) = self.pressure_feedback_k {
+                    let band = a.pressure_feedback.step(
+                        sensors.cap_pressure_pa[i] - sensors.rod_pressure_pa[i] * ar.rod_m2 / ar.cap_m2,
+                    );
+                    if f > 1.0 && limits.hi > limits.lo {
+                        q_valve = (q_valve - k * band).clamp(limits.lo, limits.hi);
+                    }
+                }
+                q_valve /= f;
             }
             let sc = a.map.command(
                 q_valve,
@@ -544,6 +611,48 @@ mod overrun_tests {
         assert!(c.validate().unwrap_err().to_string().contains("pressure_compensated"));
         let t = SupervisorConfig::from_toml_str("overrun_flow_gain_tau_s = 0.3\n").unwrap();
         assert_eq!(t.overrun_flow_gain_tau_s, Some(0.3));
+    }
+
+    #[test]
+    fn pressure_feedback_passes_the_mode_band_only() {
+        // amplitude of the band-passed response to a sinusoid of P_L (steady state)
+        let gain = |hz: f64| {
+            let mut pf = PressureFeedback::new([1.5, 5.0], 1e-3);
+            pf.reset(3e6);
+            let mut peak: f64 = 0.0;
+            for k in 0..20_000 {
+                let t = k as f64 * 1e-3;
+                let y = pf.step(3e6 + 1e5 * (2.0 * std::f64::consts::PI * hz * t).sin());
+                if t > 15.0 {
+                    peak = peak.max(y.abs());
+                }
+            }
+            peak / 1e5
+        };
+        let (dc, mode, noise) = (gain(0.05), gain(2.5), gain(40.0));
+        assert!(dc < 0.05, "static load passes: {dc}");
+        assert!(mode > 0.5 && mode < 0.9, "mode band: {mode}");
+        assert!(noise < 0.15, "40 Hz: {noise}");
+        // a step of the static load decays to nothing; a NaN sample is skipped
+        let mut pf = PressureFeedback::new([1.5, 5.0], 1e-3);
+        pf.reset(2e6);
+        for _ in 0..5000 {
+            pf.step(3e6);
+        }
+        assert!(pf.step(f64::NAN).abs() < 1.0 && pf.step(3e6).abs() < 1.0);
+    }
+
+    #[test]
+    fn pressure_feedback_is_validated() {
+        let mut c = SupervisorConfig { overrun_pressure_feedback_m3s_pa: Some(2e-11), ..SupervisorConfig::default() };
+        assert!(c.validate().unwrap_err().to_string().contains("overrun_flow_gain_tau_s"), "needs the flow gain");
+        c.overrun_flow_gain_tau_s = Some(0.3);
+        assert!(c.validate().is_ok());
+        c.overrun_pressure_feedback_band_hz = [5.0, 1.5];
+        assert!(c.validate().unwrap_err().to_string().contains("band_hz[1]"));
+        c.overrun_pressure_feedback_band_hz = [1.5, 5.0];
+        c.overrun_pressure_feedback_m3s_pa = Some(-1e-11);
+        assert!(c.validate().unwrap_err().to_string().contains("overrun_pressure_feedback_m3s_pa"));
     }
 
     #[test]
