@@ -503,9 +503,9 @@ impl Supervisor {
                 }
                 let f = load_flow_gain(tr.v_dc_star[i], a.load_force_n, ar, a.map.valve().compensator_margin_pa);
                 if let Some(k) = self.pressure_feedback_k {
-                    let band = a.pressure_feedback.step(
-                        sensors.cap_pressure_pa[i] - sensors.rod_pressure_pa[i] * ar.rod_m2 / ar.cap_m2,
-                    );
+                    let band = a
+                        .pressure_feedback
+                        .step(sensors.cap_pressure_pa[i] - sensors.rod_pressure_pa[i] * ar.rod_m2 / ar.cap_m2);
                     if f > 1.0 && limits.hi > limits.lo {
                         q_valve = (q_valve - k * band).clamp(limits.lo, limits.hi);
                     }
