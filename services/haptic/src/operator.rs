@@ -24,12 +24,20 @@
 //!
 //! **Reacting to force.** Perceived (delayed) handle force above the back-off threshold — a
 //! force peak — makes the person back off (lift and pull back a little for 0.4 s) and continue
-//! with a shallower cut and slower. A *hard-contact cue* is a strong force (above half the
-//! tolerance) while the bucket stops although the hand is pushing — rising steeply (0.2 N within
-//! 0.2 s) or held for 0.5 s without the bucket yielding: that is what hitting a buried object
-//! feels like (soil yields and shears; an object does not). Not while the bucket is seen full. Each cue is believed with a probability that
+//! with a shallower cut and slower. A *hard-contact cue* ([`CueRule::Stiffness`], the default)
+//! is a felt force that climbs while the bucket does not give way: over the last 0.3 s the
+//! perceived force rose by at least 0.2 N (on at least 0.8 N) while the bucket, seen over the
+//! same (delayed) 0.3 s, moved less than 1 m per 40 N of that rise — a felt stiffness of
+//! ≥ 40 N at the handle per metre of bucket motion (400 kN/m at the bucket with s_f = 10 000).
+//! That is what hitting a buried object feels like: soil shears and the bucket goes on (the felt
+//! force fluctuates but its rise comes with motion); an impedance-shaped bucket stalling in soil
+//! stops with a force that has levelled off. The earlier rule ([`CueRule::Stall`]: a strong
+//! force while the seen bucket stops) is kept for comparison — with shaping it fires in plain
+//! soil. Not while the bucket is seen full. Each cue is believed with a probability that
 //! grows with skill; after `cues_to_detect` believed cues the person reports a detection (the
-//! study's button, with the time) and, with `stop_on_detection`, lifts out and stops.
+//! study's button, with the time) and, with `stop_on_detection`, lifts out and stops. Without
+//! shaping the closed-centre machine keeps its speed into a compliant object and the coupling
+//! shows only the tracking error, so neither rule sees such a contact (docs/haptic-feedback.md).
 //!
 //! Parameters: `skill` ∈ [0, 1] (reaction time 0.30 → 0.15 s, tremor 0.15 → 0.05 N, aim wander
 //! 3 → 1 mm, belief in a cue 50 → 95 %, cues needed 2 → 1 above skill 0.5) and `aggressiveness`
@@ -121,6 +129,20 @@ impl Default for DigTask {
     }
 }
 
+/// Which force cue makes the person think "that is an object" (see the module docs).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum CueRule {
+    /// The felt force climbs while the bucket barely moves: the felt stiffness (rise per metre
+    /// of seen bucket motion) far above what soil gives.
+    #[default]
+    Stiffness,
+    /// The earlier rule: a strong force while the seen bucket stops (a steep rise, or an
+    /// unusually strong push on an unusually slow bucket held for 0.5 s). Kept for comparison:
+    /// with shaping it fires in plain soil (a shaped bucket stalls there too).
+    Stall,
+}
+
 /// Everything about the simulated person.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -139,6 +161,8 @@ pub struct OperatorConfig {
     pub cut_depth_m: Option<f64>,
     /// Believed hard-contact cues before a detection is reported.
     pub cues_to_detect: Option<u32>,
+    /// The hard-contact cue the person goes by.
+    pub cue_rule: CueRule,
     /// Stop digging after a detection (the study's trial ends there).
     pub stop_on_detection: bool,
     /// The handle is engaged from this time on (s).
@@ -158,6 +182,7 @@ impl Default for OperatorConfig {
             backoff_force_n: None,
             cut_depth_m: None,
             cues_to_detect: None,
+            cue_rule: CueRule::Stiffness,
             stop_on_detection: true,
             engage_at_s: 0.2,
         }
@@ -292,15 +317,20 @@ pub struct OperatorStats {
     pub cue_blocked: CueBlocked,
 }
 
-/// Why a strong felt force did not count as a hard-contact cue (decision steps).
+/// Why a felt force did not count as a hard-contact cue (decision steps while digging with a
+/// felt force ≥ [`STIFF_MIN_FELT_N`] for [`CueRule::Stiffness`], above half the tolerance for
+/// [`CueRule::Stall`]), by the first condition that failed.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub struct CueBlocked {
-    /// A cue was already counted and the force has not dropped below 0.3 × tolerance since.
+    /// A cue was already counted and the force has not dropped below 0.3 × tolerance (nor the
+    /// person backed off) since.
     pub disarmed: u32,
-    /// The bucket stood still but the force neither rose by 0.2 N within 0.2 s nor was held
-    /// for the stall time yet.
+    /// Stiffness: the felt force did not rise by [`STIFF_RISE_N`] over [`STIFF_WINDOW_S`].
+    /// Stall: the bucket stood still but the force neither rose by 0.2 N within 0.2 s nor was
+    /// held for the stall time yet.
     pub no_rise: u32,
-    /// The bucket was seen moving.
+    /// Stiffness: the force rose but the bucket moved on with it (felt stiffness below
+    /// [`STIFF_N_PER_M`]). Stall: the bucket was seen moving.
     pub moving: u32,
     /// The bucket was seen (almost) full.
     pub full: u32,
@@ -355,6 +385,20 @@ const STALL_CUE_S: f64 = 0.5;
 /// The seen bucket speed: tip positions every 10 ms, displacement over 20 of them (0.2 s).
 const SPEED_SAMPLE_S: f64 = 0.01;
 const SPEED_RING: usize = 21;
+/// The seen bucket path (tip r, z every `SPEED_SAMPLE_S`) kept for the stiffness cue: the longest
+/// reaction time plus the cue's window, with margin.
+const PATH_RING: usize = 128;
+/// Stiffness cue: the felt force rise over this window (s) is compared with how far the bucket
+/// was seen to move over the same (delayed) window.
+pub const STIFF_WINDOW_S: f64 = 0.3;
+/// … the rise must be at least this (N at the handle; tremor is ≈ 0.1 N) …
+pub const STIFF_RISE_N: f64 = 0.2;
+/// … on a felt force of at least this (N) …
+pub const STIFF_MIN_FELT_N: f64 = 0.8;
+/// … and the felt stiffness, rise per metre of seen bucket motion, at least this (N at the handle
+/// per m of bucket; × s_f = 10 000 → 400 kN/m at the bucket). Soil felt through the coupling
+/// stays below ≈ 20 N/m over such windows (it shears and the bucket keeps going).
+pub const STIFF_N_PER_M: f64 = 40.0;
 
 /// The simulated operator. A [`HapticDevice`]: `read` advances the person and the handle to
 /// `t_s`, `display` is the force the handle pushes with and the bucket shown on the screen.
@@ -415,6 +459,8 @@ pub struct SimulatedOperator {
     speed_head: usize,
     speed_count: usize,
     speed_clock_s: f64,
+    path_ring: [[f64; 2]; PATH_RING],
+    path_count: usize,
 }
 
 /// Phase transitions kept for the summary (the first ones; later ones are counted only).
@@ -484,6 +530,8 @@ impl SimulatedOperator {
             speed_head: 0,
             speed_count: 0,
             speed_clock_s: 0.0,
+            path_ring: [[0.0; 2]; PATH_RING],
+            path_count: 0,
         })
     }
 
@@ -628,71 +676,13 @@ impl SimulatedOperator {
         // react only to force felt in this pass (what is perceived now was displayed a reaction
         // time ago: before that it is the approach's)
         if digging && self.t - self.dig_since_s >= self.d.reaction_s {
-            // hard-contact cue: steep rise while the bucket stops although the person pushes
-            let rise = felt_mag - self.perceived_at(dt, 0.2);
-            let stopped = self.seen_speed < 0.3 * self.intended_speed.max(0.02);
             let full = self.scene.bucket_fill.is_finite() && self.scene.bucket_fill > 0.8;
-            if felt_mag > 0.5 * self.d.backoff_n {
-                let b = &mut self.stats.cue_blocked;
-                if !self.cue_armed {
-                    b.disarmed += 1;
-                } else if full {
-                    b.full += 1;
-                } else if !(stopped || (self.typical_init && self.seen_speed < 0.5 * self.typical_speed)) {
-                    b.moving += 1;
-                } else if rise <= 0.2 && self.stall_cue_s + dt < STALL_CUE_S {
-                    b.no_rise += 1;
-                }
-            }
-            // … or a force that does not yield: relative to what digging felt like so far, a
-            // clearly larger force while the bucket goes clearly slower, for STALL_CUE_S (soil
-            // gives way, an object does not; a bucket stalling in soil builds up slowly and
-            // becomes the new "typical")
-            let strong = felt_mag > 0.5 * self.d.backoff_n;
-            let unusual = self.typical_init
-                && felt_mag > 1.3 * self.typical_felt_n + 0.1
-                && self.seen_speed < 0.5 * self.typical_speed;
-            if strong && unusual && !full {
-                self.stall_cue_s += dt;
-            } else {
-                self.stall_cue_s = 0.0;
-                // what digging usually feels like (3 s memory), learnt outside cue conditions
-                let a = (dt / 3.0).min(1.0);
-                if self.typical_init {
-                    self.typical_felt_n += a * (felt_mag - self.typical_felt_n);
-                    self.typical_speed += a * (self.seen_speed - self.typical_speed);
-                } else {
-                    self.typical_felt_n = felt_mag;
-                    self.typical_speed = self.seen_speed;
-                    self.typical_init = true;
-                }
-            }
-            let above_typical = !self.typical_init || felt_mag > 1.3 * self.typical_felt_n + 0.1;
-            let steep = rise > 0.2 && stopped && above_typical;
-            if self.cue_armed && strong && !full && (steep || self.stall_cue_s >= STALL_CUE_S) {
-                self.stall_cue_s = 0.0;
-                self.cue_armed = false;
-                self.stats.hard_cues += 1;
-                if self.stats.first_cue_s.is_none() {
-                    self.stats.first_cue_s = Some(self.t);
-                }
-                let u: f64 = self.rng.random();
-                if u < self.d.belief {
-                    self.stats.believed_cues += 1;
-                    if self.stats.believed_cues >= self.d.cues_needed && self.stats.detection.is_none() {
-                        self.stats.detection = Some(Detection {
-                            time_s: self.t,
-                            cues: self.stats.believed_cues,
-                            first_cue_s: self.stats.first_cue_s.unwrap_or(self.t),
-                        });
-                        self.detect_until = self.t + 0.1;
-                        if self.cfg.stop_on_detection {
-                            self.enter(DigPhase::Retreat);
-                            return;
-                        }
-                    }
-                }
-                self.start_backoff();
+            let cue = match self.cfg.cue_rule {
+                CueRule::Stiffness => self.stiffness_cue(dt, felt_mag, full),
+                CueRule::Stall => self.stall_cue(dt, felt_mag, full),
+            };
+            if cue {
+                self.hard_cue();
                 return;
             }
             if felt_mag < 0.3 * self.d.backoff_n {
@@ -809,6 +799,115 @@ impl SimulatedOperator {
         }
     }
 
+    /// A hard-contact cue: believed with the skill's probability; enough believed cues make a
+    /// detection (and, with `stop_on_detection`, the retreat); otherwise the person backs off.
+    fn hard_cue(&mut self) {
+        self.stall_cue_s = 0.0;
+        self.cue_armed = false;
+        self.stats.hard_cues += 1;
+        if self.stats.first_cue_s.is_none() {
+            self.stats.first_cue_s = Some(self.t);
+        }
+        let u: f64 = self.rng.random();
+        if u < self.d.belief {
+            self.stats.believed_cues += 1;
+            if self.stats.believed_cues >= self.d.cues_needed && self.stats.detection.is_none() {
+                self.stats.detection = Some(Detection {
+                    time_s: self.t,
+                    cues: self.stats.believed_cues,
+                    first_cue_s: self.stats.first_cue_s.unwrap_or(self.t),
+                });
+                self.detect_until = self.t + 0.1;
+                if self.cfg.stop_on_detection {
+                    self.enter(DigPhase::Retreat);
+                    return;
+                }
+            }
+        }
+        self.start_backoff();
+    }
+
+    /// [`CueRule::Stiffness`]: the felt force rose by at least [`STIFF_RISE_N`] over the last
+    /// [`STIFF_WINDOW_S`] (what is felt now was displayed a reaction time ago) while the bucket,
+    /// seen over that same displayed window, moved less than rise / [`STIFF_N_PER_M`]: pushing
+    /// on something that does not give way. Soil shears and the bucket keeps going; shaping that
+    /// stalls the bucket in soil does so while the felt force levels off, not while it climbs.
+    /// Counts the decision steps with a felt force ≥ [`STIFF_MIN_FELT_N`] that did not make a
+    /// cue in [`CueBlocked`].
+    fn stiffness_cue(&mut self, dt: f64, felt_mag: f64, full: bool) -> bool {
+        if felt_mag < STIFF_MIN_FELT_N {
+            return false;
+        }
+        let b = &mut self.stats.cue_blocked;
+        if !self.cue_armed {
+            b.disarmed += 1;
+            return false;
+        }
+        if full {
+            b.full += 1;
+            return false;
+        }
+        let rise = felt_mag - self.perceived_at(dt, STIFF_WINDOW_S);
+        let lag_a = (self.d.reaction_s / SPEED_SAMPLE_S).round() as usize;
+        let lag_b = lag_a + (STIFF_WINDOW_S / SPEED_SAMPLE_S).round() as usize;
+        // not seen for long enough yet (the ring holds the longest reaction time + the window)
+        if rise < STIFF_RISE_N || self.path_count <= lag_b {
+            self.stats.cue_blocked.no_rise += 1;
+            return false;
+        }
+        let at = |lag: usize| self.path_ring[(self.path_count - 1 - lag) % PATH_RING];
+        let (a, b) = (at(lag_a), at(lag_b));
+        let moved_m = ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2)).sqrt();
+        if rise < STIFF_N_PER_M * moved_m {
+            self.stats.cue_blocked.moving += 1;
+            return false;
+        }
+        true
+    }
+
+    /// [`CueRule::Stall`], the earlier rule: a strong force (above half the tolerance) while the
+    /// bucket stops although the hand is pushing — rising by 0.2 N within 0.2 s to above what
+    /// digging felt like so far, or clearly larger than usual while the bucket goes clearly
+    /// slower for [`STALL_CUE_S`]. Learns "what digging felt like" (3 s memory) outside those
+    /// conditions (the stiffness rule learns nothing).
+    fn stall_cue(&mut self, dt: f64, felt_mag: f64, full: bool) -> bool {
+        let rise = felt_mag - self.perceived_at(dt, 0.2);
+        let stopped = self.seen_speed < 0.3 * self.intended_speed.max(0.02);
+        let strong = felt_mag > 0.5 * self.d.backoff_n;
+        if strong {
+            let b = &mut self.stats.cue_blocked;
+            if !self.cue_armed {
+                b.disarmed += 1;
+            } else if full {
+                b.full += 1;
+            } else if !(stopped || (self.typical_init && self.seen_speed < 0.5 * self.typical_speed)) {
+                b.moving += 1;
+            } else if rise <= 0.2 && self.stall_cue_s + dt < STALL_CUE_S {
+                b.no_rise += 1;
+            }
+        }
+        let unusual = self.typical_init
+            && felt_mag > 1.3 * self.typical_felt_n + 0.1
+            && self.seen_speed < 0.5 * self.typical_speed;
+        if strong && unusual && !full {
+            self.stall_cue_s += dt;
+        } else {
+            self.stall_cue_s = 0.0;
+            let a = (dt / 3.0).min(1.0);
+            if self.typical_init {
+                self.typical_felt_n += a * (felt_mag - self.typical_felt_n);
+                self.typical_speed += a * (self.seen_speed - self.typical_speed);
+            } else {
+                self.typical_felt_n = felt_mag;
+                self.typical_speed = self.seen_speed;
+                self.typical_init = true;
+            }
+        }
+        let above_typical = !self.typical_init || felt_mag > 1.3 * self.typical_felt_n + 0.1;
+        let steep = rise > 0.2 && stopped && above_typical;
+        self.cue_armed && strong && !full && (steep || self.stall_cue_s >= STALL_CUE_S)
+    }
+
     fn start_backoff(&mut self) {
         self.resume = if self.phase == DigPhase::BackOff { self.resume } else { self.phase };
         let tip = self.seen_tip;
@@ -867,6 +966,8 @@ impl SimulatedOperator {
                 self.speed_clock_s = 0.0;
                 self.speed_head = (self.speed_head + 1) % SPEED_RING;
                 self.speed_ring[self.speed_head] = [tip[1], tip[2]];
+                self.path_ring[self.path_count % PATH_RING] = [tip[1], tip[2]];
+                self.path_count += 1;
                 self.speed_count = (self.speed_count + 1).min(SPEED_RING);
                 if self.speed_count > 1 {
                     let back = (self.speed_count - 1).min(SPEED_RING - 1);
@@ -940,8 +1041,10 @@ impl HapticDevice for SimulatedOperator {
         }
         let span = t_s - self.t;
         if span > 0.0 {
-            // 1 ms sub-steps (a longer call is split, a shorter one is one step)
-            let n = ((span / 1e-3).ceil() as usize).clamp(1, 1000);
+            // 1 ms sub-steps (a longer call is split, a shorter one is one step). A 1 ms tick
+            // whose time stamps differ by 1 ms + rounding is one step, not two: the perception
+            // delay lines count steps, so their length in time must not depend on rounding.
+            let n = ((span / 1e-3 - 1e-6).ceil() as usize).clamp(1, 1000);
             let dt = span / n as f64;
             for _ in 0..n {
                 self.t += dt;
@@ -971,5 +1074,154 @@ impl HapticDevice for SimulatedOperator {
 
     fn name(&self) -> &'static str {
         "simulated-operator"
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A person in the middle of a drag, fed a scripted display for `t_end_s` at 1 kHz: the
+    /// handle force `force(t)` (along the device's y) and the bucket tip moving towards the
+    /// machine at `speed(t)` (m/s) at a constant depth. Returns the operator afterwards and the
+    /// time of the first hard-contact cue. The person's own phase logic runs (`decide`), the
+    /// hand does not matter here.
+    fn drag(
+        rule: CueRule,
+        t_end_s: f64,
+        force: impl Fn(f64) -> f64,
+        speed: impl Fn(f64) -> f64,
+    ) -> (SimulatedOperator, Option<f64>) {
+        // a person who tolerates 3 N before backing off (the force peaks stay out of the way)
+        let cfg = OperatorConfig {
+            seed: 7,
+            cue_rule: rule,
+            cues_to_detect: Some(100),
+            backoff_force_n: Some(3.0),
+            ..OperatorConfig::default()
+        };
+        let mut op = SimulatedOperator::new(&cfg, &MappingConfig::default()).unwrap();
+        let dt = 1e-3;
+        op.t = 0.0;
+        op.phase = DigPhase::Drag;
+        op.phase_t0 = 0.0;
+        op.dig_since_s = 0.0;
+        op.drag_start_r = 2.6;
+        op.seen_distal = true;
+        op.seen_valid = true;
+        op.z_cut = -0.6;
+        op.scene = Scene { bucket_fill: 0.2, ground_z_m: -0.356 };
+        let mut r = 2.6;
+        let mut first = None;
+        let n = (t_end_s / dt) as usize;
+        for _ in 0..n {
+            let t = op.t + dt;
+            r -= speed(t) * dt;
+            op.seen_pose = [0.0, r, -0.6, 2.0];
+            op.force_n = [0.0, force(t), 0.0];
+            op.t = t;
+            op.intended_speed = 0.2;
+            op.perceive(dt);
+            op.decide(dt);
+            if first.is_none() && op.stats.hard_cues > 0 {
+                first = Some(t);
+            }
+            if op.phase != DigPhase::Drag {
+                // a back-off or the end of the drag: keep dragging for the test
+                op.phase = DigPhase::Drag;
+                op.phase_t0 = t;
+            }
+        }
+        (op, first)
+    }
+
+    /// Soil felt through the coupling: a mean push with slow ±0.3 N swings (the soil shearing)
+    /// and a faster ripple.
+    fn soil(t: f64) -> f64 {
+        1.3 + 0.3 * (2.0 * std::f64::consts::PI * 0.7 * t).sin() + 0.05 * (2.0 * std::f64::consts::PI * 9.0 * t).sin()
+    }
+
+    #[test]
+    fn stiffness_cue_fires_on_a_stiff_contact_while_the_bucket_still_creeps() {
+        // drag through soil for 3 s, then the bucket meets something that does not give way:
+        // it creeps on at 1 cm/s while the felt force climbs 1.2 N/s (from the soil's level)
+        let hit = 3.0;
+        let force = |t: f64| if t < hit { soil(t) } else { soil(hit) + 1.2 * (t - hit) };
+        let speed = |t: f64| if t < hit { 0.15 } else { 0.01 };
+        let (op, first) = drag(CueRule::Stiffness, 4.0, force, speed);
+        let first = first.unwrap_or_else(|| panic!("no cue: {:?}", op.stats));
+        // not before the contact could be felt (reaction 0.225 s), and within the window after
+        let (reaction, _, _) = op.behaviour();
+        assert!(first >= hit + reaction, "cue at {first} s, contact at {hit} s");
+        assert!(first <= hit + reaction + STIFF_WINDOW_S + 0.05, "cue at {first} s, contact at {hit} s");
+        assert_eq!((op.stats.hard_cues, op.stats.force_peaks), (1, 0), "{:?}", op.stats);
+    }
+
+    #[test]
+    fn stiffness_cue_does_not_fire_in_soil() {
+        // 20 s of soil at drag speed (the swings rise 0.2 N in ≈ 0.2 s, with the bucket moving)
+        let (op, first) = drag(CueRule::Stiffness, 20.0, soil, |_| 0.15);
+        assert_eq!(first, None, "{:?}", op.stats);
+        assert!(op.stats.cue_blocked.moving > 100, "the soil's rises were judged: {:?}", op.stats.cue_blocked);
+        // the same force rise as on the object, but the bucket goes on at drag speed: soil
+        let hit = 3.0;
+        let ramp = |t: f64| if t < hit { soil(t) } else { soil(hit) + 1.2 * (t - hit).min(0.6) };
+        let (op, first) = drag(CueRule::Stiffness, 6.0, ramp, |_| 0.15);
+        assert_eq!(first, None, "{:?}", op.stats);
+    }
+
+    #[test]
+    fn a_shaped_bucket_stalling_in_soil_is_no_cue_for_the_stiffness_rule_but_was_for_the_stall_rule() {
+        // impedance shaping stalls the bucket in soil: the felt force builds from 1.0 to 2.0 N
+        // over 2 s as the bucket fills and goes deeper, the bucket stops at the end of it, and
+        // then it stands with the force level — the earlier rule took that for an object (a
+        // strong push on a stopped bucket, well above the usual)
+        let ripple = |t: f64| 0.02 * (2.0 * std::f64::consts::PI * 9.0 * t).sin();
+        let stall = 4.0;
+        let force = |t: f64| {
+            if t < stall {
+                1.0 + 0.2 * (2.0 * std::f64::consts::PI * 0.7 * t).sin() + ripple(t)
+            } else {
+                1.0 + 0.2 * (2.0 * std::f64::consts::PI * 0.7 * stall).sin() + 0.5 * (t - stall).min(2.0) + ripple(t)
+            }
+        };
+        let speed = |t: f64| if t < stall + 1.7 { 0.15 } else { 0.15 * (1.0 - (t - stall - 1.7) / 0.3).max(0.0) };
+        let (stiff, first) = drag(CueRule::Stiffness, 8.0, force, speed);
+        assert_eq!(first, None, "{:?}", stiff.stats);
+        let (old, first) = drag(CueRule::Stall, 8.0, force, speed);
+        let first = first.unwrap_or_else(|| panic!("the stall rule fires on the stalled bucket: {:?}", old.stats));
+        assert!(first > stall, "{first}");
+    }
+
+    #[test]
+    fn the_cue_is_deterministic() {
+        let hit = 3.0;
+        let force = |t: f64| if t < hit { soil(t) } else { soil(hit) + 1.2 * (t - hit) };
+        let speed = |t: f64| if t < hit { 0.15 } else { 0.01 };
+        let (a, fa) = drag(CueRule::Stiffness, 4.0, force, speed);
+        let (b, fb) = drag(CueRule::Stiffness, 4.0, force, speed);
+        assert_eq!((fa, a.stats), (fb, b.stats));
+    }
+
+    #[test]
+    fn a_tick_of_one_millisecond_plus_rounding_is_one_step() {
+        // time stamps k · 1 ms differ by 1 ms ± rounding; each call must be one 1 ms step so the
+        // perception delay lines (counted in steps) keep their length in time
+        let cfg = OperatorConfig::default();
+        let mut op = SimulatedOperator::new(&cfg, &MappingConfig::default()).unwrap();
+        for k in 0..5000u64 {
+            op.read(k as f64 * 1e-3);
+        }
+        // 4 999 steps of 1 ms, not more (the head of the force delay line counts them)
+        assert_eq!(op.felt_head, 4999 % DELAY_LEN);
+        assert!((op.t - 4.999).abs() < 1e-9);
+    }
+
+    #[test]
+    fn the_cue_rule_reads_from_toml() {
+        let c: OperatorConfig = toml::from_str("cue_rule = \"stall\"").unwrap();
+        assert_eq!(c.cue_rule, CueRule::Stall);
+        assert_eq!(OperatorConfig::default().cue_rule, CueRule::Stiffness);
+        assert!(toml::from_str::<OperatorConfig>("cue_rule = \"guess\"").is_err());
     }
 }
