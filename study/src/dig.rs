@@ -96,8 +96,33 @@ pub fn controller_name(c: ShapingController) -> &'static str {
     }
 }
 
+/// A hard-contact cue (or the detection) counts as "on the object" if the bucket touched a
+/// buried object within this time before it (s): the reaction time (≤ 0.3 s), the cue's window
+/// (≤ 0.5 s) and margin.
+pub const CUE_ON_OBJECT_WINDOW_S: f64 = 1.0;
+
+/// Whether the operator's cues came from touching the object (the plant's truth).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize)]
+pub struct CueAudit {
+    /// Hard-contact cues with an object contact in the last [`CUE_ON_OBJECT_WINDOW_S`].
+    pub cues_on_object: u32,
+    /// Hard-contact cues without one: the person took soil for an object.
+    pub cues_in_soil: u32,
+    /// The detection was reported without an object contact in the last
+    /// [`CUE_ON_OBJECT_WINDOW_S`] (a false detection).
+    pub false_detection: bool,
+}
+
 /// Run one trial.
 pub fn run_trial(machine: &Machine, cfg: &TrialConfig) -> Result<(TrialMetrics, TrialSeries), DigError> {
+    run_trial_audited(machine, cfg).map(|(m, s, _)| (m, s))
+}
+
+/// Run one trial and say which of the operator's cues came from the object ([`CueAudit`]).
+pub fn run_trial_audited(
+    machine: &Machine,
+    cfg: &TrialConfig,
+) -> Result<(TrialMetrics, TrialSeries, CueAudit), DigError> {
     if !(cfg.max_duration_s > 0.0 && cfg.max_duration_s <= 3600.0) {
         return Err(DigError::Config(format!("max duration {} s is not in (0, 3600]", cfg.max_duration_s)));
     }
@@ -121,6 +146,9 @@ pub fn run_trial(machine: &Machine, cfg: &TrialConfig) -> Result<(TrialMetrics, 
     let mut acc = TrenchMetrics::new(cfg.keep_series);
     let mut duration = cfg.max_duration_s;
     let start = std::time::Instant::now();
+    let mut audit = CueAudit::default();
+    let mut last_object_s = f64::NEG_INFINITY;
+    let (mut cues_seen, mut detected_seen) = (0u32, false);
     for _ in 0..steps {
         // what the display shows: fill and the ground under the tip
         let q = cl.last().truth.joint_position;
@@ -141,6 +169,24 @@ pub fn run_trial(machine: &Machine, cfg: &TrialConfig) -> Result<(TrialMetrics, 
         let s = *cl.step_with(&mut cmd, &mut soil);
         let tr = cl.planner.trace();
         let phase = op.phase();
+        if s.truth.object_contact != 0 {
+            last_object_s = s.time_s;
+        }
+        let on_object = s.time_s - last_object_s <= CUE_ON_OBJECT_WINDOW_S;
+        let st = op.stats();
+        if st.hard_cues > cues_seen {
+            let n = st.hard_cues - cues_seen;
+            if on_object {
+                audit.cues_on_object += n;
+            } else {
+                audit.cues_in_soil += n;
+            }
+            cues_seen = st.hard_cues;
+        }
+        if st.detection.is_some() && !detected_seen {
+            detected_seen = true;
+            audit.false_detection = !on_object;
+        }
         acc.push(&TrenchTick {
             time_s: s.time_s,
             bucket_force_rz_n: [s.truth.bucket_force[0], s.truth.bucket_force[1]],
@@ -179,7 +225,7 @@ pub fn run_trial(machine: &Machine, cfg: &TrialConfig) -> Result<(TrialMetrics, 
         wall_seconds: start.elapsed().as_secs_f64(),
     });
     let series = acc.into_series();
-    Ok((m, series))
+    Ok((m, series, audit))
 }
 
 /// The figure of one trial: force (true, estimate, on the object), β, haptic force, tip path.
@@ -223,6 +269,12 @@ pub struct ControllerSummary {
     pub productivity_m3_per_min: f64,
     pub haptic_force_mean_n: f64,
     pub detection_rate: f64,
+    /// Trials whose detection came without an object contact in the last
+    /// [`CUE_ON_OBJECT_WINDOW_S`] (counted in `detection_rate` too).
+    pub false_detections: usize,
+    /// Hard-contact cues per trial with and without an object contact just before.
+    pub cues_on_object_mean: f64,
+    pub cues_in_soil_mean: f64,
 }
 
 /// Run every controller × seed; returns the trials and the per-controller means.
@@ -235,9 +287,12 @@ pub fn run_study(
     let mut out = Vec::new();
     for c in [ShapingController::Half, ShapingController::Full, ShapingController::Off] {
         let mut ms = Vec::new();
+        let mut audits = Vec::new();
         for &seed in seeds {
             let cfg = TrialConfig { controller: c, seed, keep_series: false, ..base.clone() };
-            ms.push(run_trial(machine, &cfg)?.0);
+            let (m, _, a) = run_trial_audited(machine, &cfg)?;
+            ms.push(m);
+            audits.push(a);
         }
         let n = ms.len().max(1) as f64;
         let mean = |f: &dyn Fn(&TrialMetrics) -> f64| ms.iter().map(f).sum::<f64>() / n;
@@ -255,6 +310,9 @@ pub fn run_study(
             productivity_m3_per_min: mean(&|m| m.productivity_m3_per_min),
             haptic_force_mean_n: mean(&|m| m.haptic_force_mean_n),
             detection_rate: mean(&|m| f64::from(u8::from(m.detected))),
+            false_detections: audits.iter().filter(|a| a.false_detection).count(),
+            cues_on_object_mean: audits.iter().map(|a| f64::from(a.cues_on_object)).sum::<f64>() / n,
+            cues_in_soil_mean: audits.iter().map(|a| f64::from(a.cues_in_soil)).sum::<f64>() / n,
         });
         trials.extend(ms);
     }
