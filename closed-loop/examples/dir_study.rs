@@ -5,9 +5,9 @@
 //! the boom.
 //!
 //! `cargo run -p henre-closed-loop --example dir_study -- SCENARIO [kq=K] [wf=HZ] [zeta=Z] [kp=K]
-//! [ponly] [ovr=PA] [lff=TAU] [dpf=K] [step=TICKS] [seed=N] [pump=FRACTION [hydromech]] [nolim]`
+//! [ponly] [ovr=PA] [lff=TAU] [dpf=K] [dbs=M_S] [dpfband=LO,HI] [step=TICKS] [seed=N] [pump=FRACTION [hydromech]] [nolim]`
 //! (`ovr=`: `overrun_gain_schedule_pa`; `lff=`: `overrun_flow_gain_tau_s`; `dpf=`:
-//! `overrun_pressure_feedback_m3s_pa`; `step=`: window stride,
+//! `overrun_pressure_feedback_m3s_pa`; `dbs=`: `dead_band_search_m_s`; `step=`: window stride,
 //! default 100 ticks; `pump=`: engine speed as a fraction of rated, `hydromech`: the PVG's LS
 //! regulator with it). Panics on bad arguments.
 use henre_closed_loop::scenario::{Controller, RegulatorChoice, ScenarioRequest, run_scenario};
@@ -36,6 +36,13 @@ fn main() {
         }
         if let Some(v) = a.strip_prefix("kp=") {
             sup.k_p = v.parse().unwrap();
+        }
+        if let Some(v) = a.strip_prefix("dpfband=") {
+            let (lo, hi) = v.split_once(',').unwrap();
+            sup.overrun_pressure_feedback_band_hz = [lo.parse().unwrap(), hi.parse().unwrap()];
+        }
+        if let Some(v) = a.strip_prefix("dbs=") {
+            sup.dead_band_search_m_s = Some(v.parse().unwrap());
         }
         if let Some(v) = a.strip_prefix("dpf=") {
             sup.overrun_pressure_feedback_m3s_pa = Some(v.parse().unwrap());

@@ -1,6 +1,6 @@
 //! Developer tool (issue 5(b)): per-10 ms trace of the boom and stick while a `flow-*` run is
 //! between T0 and T1 — γ, v*_dc, true rates, v_f, Q_cmd, Q_in, spool, P_c, P_r, P_s.
-//! `cargo run -p henre-closed-loop --example dir_trace -- SCENARIO T0 T1 [ovr=PA] [lff=TAU] [dpf=K]
+//! `cargo run -p henre-closed-loop --example dir_trace -- SCENARIO T0 T1 [ovr=PA] [lff=TAU] [dpf=K] [dbs=M_S]
 //! [wf=HZ] [seed=N]` (hifi, PI-lead, ELS). Panics on bad arguments.
 use henre_closed_loop::chain::ClosedLoop;
 use henre_closed_loop::scenario::{Controller, RegulatorChoice, ScenarioRequest, build};
@@ -16,6 +16,9 @@ fn main() {
     for a in args.iter().skip(4) {
         if let Some(v) = a.strip_prefix("wf=") {
             sup.state_filter.cutoff_hz = v.parse().unwrap();
+        }
+        if let Some(v) = a.strip_prefix("dbs=") {
+            sup.dead_band_search_m_s = Some(v.parse().unwrap());
         }
         if let Some(v) = a.strip_prefix("dpf=") {
             sup.overrun_pressure_feedback_m3s_pa = Some(v.parse().unwrap());

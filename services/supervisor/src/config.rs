@@ -193,6 +193,19 @@ pub struct SupervisorConfig {
     pub overrun_pressure_feedback_m3s_pa: Option<f64>,
     /// Corners [high-pass, low-pass] of the pressure feedback's band (Hz), 0.05 ≤ lo < hi ≤ 100.
     pub overrun_pressure_feedback_band_hz: [f64; 2],
+    /// Dead-band search (boom/stick/bucket) for a true spool overlap wider than the machine
+    /// file's (SPEC §3.1: up to 30 % of travel): from the start of each motion (v*_dc leaving 0
+    /// or changing sign) the spool command carries an extra opening beyond the inverse dead band
+    /// that grows at this rate (m/s of spool travel) until the filtered position has moved
+    /// `dead_band_search_move_m` the commanded way, then is held until the motion ends; at most
+    /// `dead_band_search_max_m`. While it searches G_CQ's flow error is held at 0 (no wind-up
+    /// against a spool still inside the overlap) (`supervisor::DeadBandSearch`). `None` (default)
+    /// = off. Range (0, 0.01] m/s.
+    pub dead_band_search_m_s: Option<f64>,
+    /// Displacement that ends the search (m). Range (0, 0.01].
+    pub dead_band_search_move_m: f64,
+    /// Largest extra opening (m). Range (0, 0.005].
+    pub dead_band_search_max_m: f64,
     /// Relief-valve map; absent → [`ReliefMap::nominal`] (Fig. 4.13–4.14) until calibrated.
     pub relief_map: Option<ReliefMap>,
 }
@@ -216,6 +229,9 @@ impl Default for SupervisorConfig {
             overrun_flow_gain_tau_s: None,
             overrun_pressure_feedback_m3s_pa: None,
             overrun_pressure_feedback_band_hz: [1.5, 5.0],
+            dead_band_search_m_s: None,
+            dead_band_search_move_m: 0.15e-3,
+            dead_band_search_max_m: 0.6e-3,
             relief_map: None,
         }
     }
@@ -339,6 +355,13 @@ impl SupervisorConfig {
                 self.overrun_flow_gain_tau_s.is_some(),
                 "set (the pressure feedback acts while its f̂ > 1)",
             )?;
+        }
+        if let Some(r) = self.dead_band_search_m_s {
+            check("dead_band_search_m_s", r, r > 0.0 && r <= 0.01, "(0, 0.01] m/s")?;
+            let mv = self.dead_band_search_move_m;
+            check("dead_band_search_move_m", mv, mv > 0.0 && mv <= 0.01, "(0, 0.01] m")?;
+            let mx = self.dead_band_search_max_m;
+            check("dead_band_search_max_m", mx, mx > 0.0 && mx <= 0.005, "(0, 0.005] m")?;
         }
         if let Some(m) = &self.relief_map {
             m.validate()?;

@@ -109,6 +109,52 @@ struct Actuator {
     load_force_n: f64,
     /// Band-passed load pressure for the overrun pressure feedback.
     pressure_feedback: PressureFeedback,
+    /// Extra spool opening found at the start of the current motion.
+    search: DeadBandSearch,
+}
+
+/// Dead-band search (config `dead_band_search_m_s`). The inverse dead band opens the spool to the
+/// machine file's overlap at once (Fig. 4.12), but the true overlap of a section may be wider or
+/// shifted (the hifi plant: 1.25 × and +0.1 mm): the cylinder then stands while G_CQ integrates
+/// the whole commanded flow, and once the spool clears the overlap that stored integral drives
+/// it past its command (a surge that rings on the oil column). Instead, from the start of each
+/// motion an extra opening grows at a fixed rate until the cylinder has moved a set distance the
+/// commanded way, then is held for the rest of the motion; while searching, the flow error into
+/// G_CQ is held at 0. O(1), no memory; reset when v*_dc returns to 0 or changes sign.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+struct DeadBandSearch {
+    /// Sign of the motion searched for (0 at rest).
+    dir: f64,
+    /// Filtered position at the start of the motion (m).
+    y0_m: f64,
+    /// Extra opening (m, ≥ 0).
+    offset_m: f64,
+    searching: bool,
+}
+
+impl DeadBandSearch {
+    /// One cycle with v*_dc and the filtered position; returns whether it is still searching.
+    #[inline]
+    fn step(&mut self, v_star: f64, y_f: f64, step_m: f64, move_m: f64, max_m: f64) -> bool {
+        let dir = if v_star > 0.0 {
+            1.0
+        } else if v_star < 0.0 {
+            -1.0
+        } else {
+            0.0
+        };
+        if dir != self.dir {
+            *self = Self { dir, y0_m: y_f, offset_m: 0.0, searching: dir != 0.0 };
+        }
+        if self.searching {
+            if !y_f.is_finite() || (y_f - self.y0_m) * dir > move_m {
+                self.searching = false;
+            } else {
+                self.offset_m = (self.offset_m + step_m).min(max_m);
+            }
+        }
+        self.searching
+    }
 }
 
 /// Dynamic pressure feedback (config `overrun_pressure_feedback_m3s_pa`): the driving load
@@ -178,6 +224,8 @@ pub struct Supervisor {
     overrun_ff_alpha: Option<f64>,
     /// Gain K of the overrun pressure feedback (off if `None`).
     pressure_feedback_k: Option<f64>,
+    /// Dead-band search: spool step per cycle, move that ends it, largest opening (m).
+    search: Option<(f64, f64, f64)>,
     needs_init: bool,
     faults: FaultCounts,
     trace: CycleTrace,
@@ -296,6 +344,7 @@ impl Supervisor {
                 rated_flow_m3s: valve.rated_flow_m3s,
                 load_force_n: 0.0,
                 pressure_feedback: PressureFeedback::new(config.overrun_pressure_feedback_band_hz, t),
+                search: DeadBandSearch::default(),
             })
         };
         let actuators = [build(0)?, build(1)?, build(2)?, build(3)?];
@@ -327,6 +376,9 @@ impl Supervisor {
             overrun_pa: config.overrun_gain_schedule_pa,
             overrun_ff_alpha: config.overrun_flow_gain_tau_s.map(|tau| t / (tau + t)),
             pressure_feedback_k: config.overrun_pressure_feedback_m3s_pa,
+            search: config
+                .dead_band_search_m_s
+                .map(|r| (r * t, config.dead_band_search_move_m, config.dead_band_search_max_m)),
             needs_init: true,
             faults: FaultCounts::default(),
             trace: CycleTrace::default(),
@@ -355,6 +407,7 @@ impl Supervisor {
         self.load_sense.reset();
         for a in &mut self.actuators {
             a.compensator.reset();
+            a.search = DeadBandSearch::default();
         }
     }
 
@@ -494,6 +547,11 @@ impl Supervisor {
                 );
             }
             let limits = FlowLimits::for_direction(tr.v_dc_star[i], a.rated_flow_m3s, a.rated_flow_m3s);
+            if let (Some((step_m, move_m, max_m)), Vel2Flow::Cylinder(_)) = (self.search, a.vel2flow) {
+                if a.search.step(tr.v_dc_star[i], tr.y_f[i], step_m, move_m, max_m) {
+                    e_q = 0.0;
+                }
+            }
             let q_in = a.compensator.step(e_q, q_cmd, limits);
             let mut q_valve = q_in;
             if let (Some(alpha), Vel2Flow::Cylinder(ar)) = (self.overrun_ff_alpha, a.vel2flow) {
@@ -506,18 +564,28 @@ impl Supervisor {
                     let band = a
                         .pressure_feedback
                         .step(sensors.cap_pressure_pa[i] - sensors.rod_pressure_pa[i] * ar.rod_m2 / ar.cap_m2);
-                    if f > 1.0 && limits.hi > limits.lo {
-                        q_valve = (q_valve - k * band).clamp(limits.lo, limits.hi);
+                    if f > 1.0 && limits.hi > limits.lo && q_valve != 0.0 {
+                        // never closes a section G_CQ holds open: at most back to the dead-band edge
+                        let q = (q_valve - k * band).clamp(limits.lo, limits.hi);
+                        q_valve = if q == 0.0 { 1e-12 * q_valve.signum() } else { q };
                     }
                 }
                 q_valve /= f;
             }
-            let sc = a.map.command(
+            let mut sc = a.map.command(
                 q_valve,
                 sensors.supply_pressure_pa,
                 sensors.cap_pressure_pa[i],
                 sensors.rod_pressure_pa[i],
             );
+            if self.search.is_some() && q_valve != 0.0 && a.search.offset_m > 0.0 {
+                sc.spool_m += a.search.dir * a.search.offset_m;
+                sc.voltage_v = a
+                    .map
+                    .valve()
+                    .voltage_from_spool(sc.spool_m)
+                    .clamp(valve_limits::SPOOL_MIN_V, valve_limits::SPOOL_MAX_V);
+            }
             tr.q_cmd_m3s[i] = q_cmd;
             tr.q_in_m3s[i] = q_in;
             tr.spool_m[i] = sc.spool_m;
@@ -653,6 +721,57 @@ mod overrun_tests {
         c.overrun_pressure_feedback_band_hz = [1.5, 5.0];
         c.overrun_pressure_feedback_m3s_pa = Some(-1e-11);
         assert!(c.validate().unwrap_err().to_string().contains("overrun_pressure_feedback_m3s_pa"));
+    }
+
+    #[test]
+    fn dead_band_search_opens_until_the_cylinder_moves_and_resets_with_the_motion() {
+        let mut s = DeadBandSearch::default();
+        let (step, mv, max) = (0.5e-3 * 1e-3, 0.15e-3, 0.6e-3);
+        // at rest: nothing
+        assert!(!s.step(0.0, 0.3, step, mv, max));
+        assert_eq!(s.offset_m, 0.0);
+        // extending from y = 0.3 m: the opening grows 0.5 µm per cycle while the cylinder stands
+        for _ in 0..400 {
+            assert!(s.step(0.01, 0.3, step, mv, max));
+        }
+        assert!((s.offset_m - 0.2e-3).abs() < 1e-9, "{}", s.offset_m);
+        // moving the wrong way (noise, a load pulling back) does not end it
+        assert!(s.step(0.01, 0.3 - 0.2e-3, step, mv, max));
+        // 0.15 mm the commanded way ends it; the opening is then held
+        assert!(!s.step(0.01, 0.3 + 0.16e-3, step, mv, max));
+        let held = s.offset_m;
+        for _ in 0..1000 {
+            assert!(!s.step(0.02, 0.31, step, mv, max));
+        }
+        assert_eq!(s.offset_m, held);
+        // bounded by max
+        let mut t = DeadBandSearch::default();
+        for _ in 0..5000 {
+            t.step(-0.01, 0.5, step, mv, max);
+        }
+        assert_eq!(t.offset_m, max);
+        // a reversal or a stop starts afresh
+        assert!(s.step(-0.01, 0.31, step, mv, max));
+        assert!(s.offset_m <= step && s.dir == -1.0);
+        assert!(!s.step(0.0, 0.31, step, mv, max));
+        assert_eq!(s.offset_m, 0.0);
+        // a non-finite position ends the search instead of opening further
+        let mut u = DeadBandSearch::default();
+        u.step(0.01, 0.3, step, mv, max);
+        assert!(!u.step(0.01, f64::NAN, step, mv, max));
+    }
+
+    #[test]
+    fn dead_band_search_is_validated() {
+        let mut c = SupervisorConfig { dead_band_search_m_s: Some(0.0), ..SupervisorConfig::default() };
+        assert!(c.validate().unwrap_err().to_string().contains("dead_band_search_m_s"));
+        c.dead_band_search_m_s = Some(0.5e-3);
+        assert!(c.validate().is_ok());
+        c.dead_band_search_max_m = 0.1;
+        assert!(c.validate().unwrap_err().to_string().contains("dead_band_search_max_m"));
+        c.dead_band_search_max_m = 0.6e-3;
+        c.dead_band_search_move_m = f64::NAN;
+        assert!(c.validate().unwrap_err().to_string().contains("dead_band_search_move_m"));
     }
 
     #[test]
