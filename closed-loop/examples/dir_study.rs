@@ -5,7 +5,7 @@
 //! the boom.
 //!
 //! `cargo run -p henre-closed-loop --example dir_study -- SCENARIO [kq=K] [wf=HZ] [zeta=Z] [kp=K]
-//! [ponly] [ovr=PA] [lff=TAU] [dpf=K] [dbs=M_S] [dpfband=LO,HI] [step=TICKS] [seed=N] [pump=FRACTION [hydromech]] [nolim]`
+//! [ponly] [ovr=PA] [lff=TAU] [dpf=K] [dbs=M_S] [dpfband=LO,HI] [step=TICKS] [seed=N] [pump=FRACTION [hydromech]] [nolim] [reduced]`
 //! (`ovr=`: `overrun_gain_schedule_pa`; `lff=`: `overrun_flow_gain_tau_s`; `dpf=`:
 //! `overrun_pressure_feedback_m3s_pa`; `dbs=`: `dead_band_search_m_s`; `step=`: window stride,
 //! default 100 ticks; `pump=`: engine speed as a fraction of rated, `hydromech`: the PVG's LS
@@ -16,7 +16,8 @@ use henre_sim_plant::Fidelity;
 fn main() {
     let args: Vec<String> = std::env::args().collect();
     let m = Machine::jd47();
-    let mut req = ScenarioRequest::new(&args[1], Fidelity::Hifi, Controller::PiLead, RegulatorChoice::Els);
+    let fidelity = if args.iter().any(|a| a == "reduced") { Fidelity::Reduced } else { Fidelity::Hifi };
+    let mut req = ScenarioRequest::new(&args[1], fidelity, Controller::PiLead, RegulatorChoice::Els);
     let mut sup = henre_supervisor::SupervisorConfig::default();
     for a in args.iter().skip(2) {
         if let Some(v) = a.strip_prefix("kq=") {

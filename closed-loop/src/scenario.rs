@@ -6,7 +6,7 @@
 //! | `elbow`, `arc` | SPEC §4 paths through the planner, time-scaled under the flow limiter by default | task/cylinder tracking envelopes, P-only vs PI-lead | Fig. 4.35–4.37 |
 //! | `elbow-slow` | the Elbow with its second leg in 7 s | the envelopes where the flow suffices (see below) | Fig. 4.36 |
 //! | `boom-sine-cl` | boom sine 5 cm, 0.25 Hz in cylinder space | P_s under each regulator; sustained oscillation under hydro-mechanical LS | Fig. 4.11, 4.21 |
-//! | `flow-low`, `flow-low-no-limiter` | fast diagonal wrist cycles in resolved rate mode at idle pump flow (15 L/min), not time-scaled | P_s collapse without the limiter; γ keeps P_s and the direction | Fig. 4.15–4.19 |
+//! | `flow-low`, `flow-low-no-limiter` | fast diagonal wrist cycles in resolved rate mode at idle pump flow (15 L/min), not time-scaled; on hifi with [`overrunning_load_controller`] | P_s collapse without the limiter; γ keeps P_s and the direction | Fig. 4.15–4.19 |
 //! | `flow-high`, `flow-high-no-limiter` | the same at rated pump flow (35 L/min) | the limiter is rarely active | Fig. 4.20 |
 //! | `direction-change`, `direction-change-no-dead-zone` | boom retract → extend → rest | limit cycle without the input dead-zone | Fig. 4.34 |
 //! | `boom-ramp` | boom triangle at 3 cm/s, K_flow = 0.8 unless given | zero ramp error with PI-lead, Δ/((1+Δ)K_p) with P-only | Fig. 4.33, Eq. 4.52 |
@@ -224,6 +224,24 @@ fn diagonal_cycles() -> TaskPath {
     TaskPath::new("diagonal", &legs, 0.0, PATH_PHI_RAD)
 }
 
+/// The controller of the rate-mode `flow-*` cycles on the hifi plant unless the request brings
+/// its own supervisor config (an empty `--supervisor-config` file gives Table 4.1's; the reduced
+/// plant, whose sections are ideal compensated flow sources, keeps Table 4.1's): its PI-lead plus the
+/// supervisor's opt-in pieces for a load that overruns its meter-out orifice and a spool overlap
+/// wider than the machine file's — the overrun flow gain from the low-passed load pressure
+/// (τ 0.3 s), the band-limited pressure feedback while the load overruns (2·10⁻¹¹ m³/(s·Pa),
+/// 1.5–5 Hz), the dead-band search (0.7 mm/s) — and the state filter G_f at 10 Hz instead of
+/// 20 Hz (less sensor noise through the lead into the boom's oil-column mode; GM 7.9 at 7.5 Hz,
+/// PM 82° at 0.8 Hz instead of 8.7 at 10.9 Hz, 86°). With it the achieved r–z direction stays
+/// within 5° of the commanded one while γ < 1 on the hifi plant (docs/hydraulic-control.md).
+pub fn overrunning_load_controller(sup: &mut SupervisorConfig) {
+    sup.overrun_flow_gain_tau_s = Some(0.3);
+    sup.overrun_pressure_feedback_m3s_pa = Some(2e-11);
+    sup.overrun_pressure_feedback_band_hz = [1.5, 5.0];
+    sup.dead_band_search_m_s = Some(0.7e-3);
+    sup.state_filter.cutoff_hz = 10.0;
+}
+
 /// Actuators `[θ1, y2, y3, y4]` with the wrist at (r, z) and φ = [`PATH_PHI_RAD`].
 fn actuators_at(machine: &Machine, r: f64, z: f64, name: &str) -> Result<[f64; 4], ScenarioError> {
     let sol = machine
@@ -314,6 +332,11 @@ pub fn build(req: &ScenarioRequest, machine: &Machine) -> Result<Scenario, Scena
             (Box::new(src), None, vec![Figure::Hydraulics, Figure::Pressure])
         }
         "flow-low" | "flow-low-no-limiter" | "flow-high" | "flow-high-no-limiter" => {
+            // the effects it compensates are the hifi plant's (and a real PVG's); the reduced
+            // plant's sections are ideal compensated flow sources (Table 4.1 follows it to 0.05°)
+            if req.supervisor.is_none() && req.fidelity == Fidelity::Hifi {
+                overrunning_load_controller(&mut sup);
+            }
             if name.starts_with("flow-low") {
                 valve_io.pump_speed = idle_speed(machine);
             }

@@ -29,6 +29,21 @@ fn hifi(name: &str, controller: Controller) -> Metrics {
     run(name, Fidelity::Hifi, controller, RegulatorChoice::Els).metrics
 }
 
+/// A hifi PI-lead ELS run of `name` with Table 4.1's controller (`SupervisorConfig::default()`:
+/// the `flow-*` cycles otherwise run with `scenario::overrunning_load_controller`).
+fn hifi_table_4_1(name: &str, seed: u64) -> Metrics {
+    let mut req = ScenarioRequest::new(name, Fidelity::Hifi, Controller::PiLead, RegulatorChoice::Els);
+    req.supervisor = Some(SupervisorConfig::default());
+    run_seed(&req, seed).metrics
+}
+
+fn run_seed(req: &ScenarioRequest, seed: u64) -> RunOutcome {
+    let m = Machine::jd47();
+    let (_, o) = run_scenario(req, &m, seed, None).unwrap_or_else(|e| panic!("{} seed {seed}: {e}", req.name));
+    assert_eq!(o.metrics.faults, henre_closed_loop::LoopFaults::default(), "{}: faults", req.name);
+    o
+}
+
 /// The thesis's envelopes after the first second (Fig. 4.36–4.37).
 fn assert_envelopes(name: &str, m: &Metrics, task_m: f64, phi_deg: f64, cyl_m: f64) {
     assert!(m.max_abs_dr_m <= task_m, "{name}: |Δr| {} m", m.max_abs_dr_m);
@@ -212,17 +227,15 @@ fn flow_limiter_at_idle_pump_flow() {
     assert!(with.min_ps_pa > 3.4e6, "limiter: P_s {}", with.min_ps_pa);
     assert!(with.min_ps_smoothed_pa >= 3.5e6, "limiter: P_s {} (10 ms means)", with.min_ps_smoothed_pa);
     assert!(without.min_ps_smoothed_pa < 2.8e6, "no limiter: P_s {} (10 ms means)", without.min_ps_smoothed_pa);
-    // direction while γ < 1 (0.2 s mean velocities, see `Metrics::max_direction_error_rad`).
-    // The reduced plant follows the commanded direction (measured max 0.05°). On the hifi plant
-    // the boom's velocity ripple while lowering turns the achieved r–z velocity (measured max
-    // 15.8°, 95th percentile 7.4°) — the 5° is not met there — but that is the plant's
-    // own rate-mode direction error, not the limiter's: the same cycles at rated pump flow
-    // (γ = 1 throughout) show a larger one (95th percentile 22.9°).
+    // direction while γ < 1 (0.2 s mean velocities, see `Metrics::max_direction_error_rad`):
+    // within 5° on both plants with the flow cycles' controller (hifi: the test below, seeds
+    // 1–10 measured 3.9–4.9°); the same cycles at rated pump flow (γ = 1 throughout) are the
+    // baseline of the plant's own rate-mode direction error.
     let red = run("flow-low", Fidelity::Reduced, Controller::PiLead, RegulatorChoice::Els).metrics;
     assert!(red.direction_samples > 1000 && red.min_gamma < 0.6);
     assert!(red.max_direction_error_rad.to_degrees() <= 5.0, "reduced: {}°", red.max_direction_error_rad.to_degrees());
     assert!(with.direction_samples > 1000);
-    assert!(with.max_direction_error_rad.to_degrees() <= 20.0, "hifi: {}°", with.max_direction_error_rad.to_degrees());
+    assert!(with.max_direction_error_rad.to_degrees() <= 5.0, "hifi: {}°", with.max_direction_error_rad.to_degrees());
     let high = run("flow-high", Fidelity::Hifi, Controller::PiLead, RegulatorChoice::Els).metrics;
     assert!(high.direction_samples_unlimited > 10_000);
     assert!(
@@ -501,7 +514,7 @@ fn the_overrun_gain_schedule_reduces_the_lowering_boom_ripple_under_the_limiter(
     // flow error by that excess below 0.6 MPa of meter-in pressure: direction error while γ < 1
     // measured max 15.8° → 8.6°, 95th percentile 7.4° → 5.3° (seeds 2–4: 17–23° → 9–11° max,
     // 6.8–7.5° → 4.8–5.5° p95). Still above the 5° at its worst samples (documented).
-    let base = hifi("flow-low", Controller::PiLead);
+    let base = hifi_table_4_1("flow-low", 1);
     let mut req = ScenarioRequest::new("flow-low", Fidelity::Hifi, Controller::PiLead, RegulatorChoice::Els);
     req.supervisor = Some(SupervisorConfig { overrun_gain_schedule_pa: Some(0.6e6), ..SupervisorConfig::default() });
     let sched = run_req(&req).metrics;
@@ -523,6 +536,7 @@ fn the_overrun_gain_schedule_reduces_the_lowering_boom_ripple_under_the_limiter(
 /// `flow-low` on the hifi plant with an effect spec applied on top of the defaults.
 fn flow_low_hifi_with(spec: &str) -> Metrics {
     let mut req = ScenarioRequest::new("flow-low", Fidelity::Hifi, Controller::PiLead, RegulatorChoice::Els);
+    req.supervisor = Some(SupervisorConfig::default());
     let mut pc = henre_sim_plant::PlantConfig::with_fidelity(Fidelity::Hifi);
     let mut e = pc.effects().unwrap();
     e.apply_spec(spec).unwrap();
@@ -539,8 +553,8 @@ fn the_hifi_direction_error_under_the_limiter_comes_from_the_spool_stage_and_the
     // (12.5 ms, Eq. 4.4: 5.1° / 3.3°); without the oil's compliance and the sensor noise
     // 1.7° / 0.7°. γ and the flows are the same in all three
     // (min γ 0.40–0.43): the limiter scales every command alike, the plant's ripple turns the
-    // achieved direction.
-    let base = hifi("flow-low", Controller::PiLead);
+    // achieved direction. All with Table 4.1's controller.
+    let base = hifi_table_4_1("flow-low", 1);
     let pure_delay = flow_low_hifi_with("spool_delay=pwm_hz:1000;delay_s:0.0145");
     let stiff = flow_low_hifi_with("-oil_compliance,-sensor_noise");
     for (n, m) in [("base", &base), ("pure delay", &pure_delay), ("stiff", &stiff)] {
@@ -560,4 +574,36 @@ fn the_hifi_direction_error_under_the_limiter_comes_from_the_spool_stage_and_the
         "stiff: {}°",
         stiff.max_direction_error_rad.to_degrees()
     );
+}
+
+#[test]
+fn the_flow_cycles_controller_keeps_the_direction_within_5_degrees_while_the_limiter_acts() {
+    // flow-low on hifi (rate mode, 15 L/min): the achieved r–z velocity (plant truth, 0.2 s
+    // means) against the commanded one while γ < 1. Table 4.1's controller: 15.8° (seed 1), the
+    // boom lowering under its weight (meter-out-governed, ≈ 2.2 × the map's flow gain) rings on
+    // its rod-side oil column, started by the surge after the spool clears the hifi valve's
+    // wider overlap. `scenario::overrunning_load_controller` (the flow cycles' default): the
+    // overrun flow gain, the band-limited pressure feedback, the dead-band search, G_f at 10 Hz
+    // — measured max / 95th percentile 3.94° / 2.43° (seed 1), 3.97° / 2.68° (seed 3), seeds
+    // 1–10 ≤ 4.85°.
+    for seed in [1, 3] {
+        let req = ScenarioRequest::new("flow-low", Fidelity::Hifi, Controller::PiLead, RegulatorChoice::Els);
+        let m = run_seed(&req, seed).metrics;
+        let (max, p95) = (m.max_direction_error_rad.to_degrees(), m.p95_direction_error_rad.to_degrees());
+        eprintln!("seed {seed}: direction while γ < 1 max {max:.2}°, p95 {p95:.2}°, γ ≥ {:.3}", m.min_gamma);
+        // the limiter acts for a real part of the run, down to γ ≈ 0.4
+        assert!(m.min_gamma < 0.5 && m.gamma_active_fraction > 0.3, "γ {} / {}", m.min_gamma, m.gamma_active_fraction);
+        assert!(m.direction_samples > 10_000, "{} direction samples", m.direction_samples);
+        assert!(max <= 5.0, "seed {seed}: {max}°");
+        assert!(m.min_ps_smoothed_pa >= 3.5e6, "P_s {}", m.min_ps_smoothed_pa);
+    }
+    let table = hifi_table_4_1("flow-low", 1);
+    assert!(
+        table.max_direction_error_rad.to_degrees() > 10.0,
+        "Table 4.1: {}°",
+        table.max_direction_error_rad.to_degrees()
+    );
+    // an empty supervisor config is Table 4.1's controller: the flow cycles' pieces are off
+    let cfg = SupervisorConfig::from_toml_str("").unwrap();
+    assert!(cfg.overrun_flow_gain_tau_s.is_none() && cfg.dead_band_search_m_s.is_none());
 }
