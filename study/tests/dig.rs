@@ -43,11 +43,11 @@ fn one_pass_per_controller_is_seeded_and_shaping_yields() {
 }
 
 /// Tables 7.4–7.6 ordering over twenty seeds (≈ 1.5–5 min): largest object peak, all object
-/// peaks, digging peaks and productivity half < full < off. Measured on the build that added
-/// this (docs/haptic-feedback.md): largest 2 976 / 5 498 / 9 522 N, all peaks 2 334 / 3 605 /
-/// 5 833 N, digging peaks 2 748 / 4 121 / 4 659 N, productivity 0.053 / 0.072 / 0.095 m³/min;
-/// the smallest margin is full vs off digging peaks (538 N, 12 %). Detection is not asserted
-/// (with "off" the operator still reports none).
+/// peaks, digging peaks and productivity half < full < off (figures in docs/haptic-feedback.md).
+/// Detection (Table 7.9) with the stiffness cue: the shaped controllers detect the object more
+/// often than "off" (the thesis's 78 / 70 / 68 % are not reached with "off": without shaping
+/// the object is not felt here), and few detections are false (none of the object contacts in
+/// the last second: the person took soil for an object).
 #[test]
 #[ignore]
 fn study_orders_half_full_off() {
@@ -65,4 +65,23 @@ fn study_orders_half_full_off() {
     ordered("productivity", &|c| c.productivity_m3_per_min);
     // shaping limits the force on the object: full's largest peak well below off's
     assert!(full.object_largest_peak_n < 0.8 * off.object_largest_peak_n, "{s:?}");
+    // detections that came from the object (all detections minus the false ones)
+    let true_detections = |c: &henre_study::dig::ControllerSummary| {
+        (c.detection_rate * c.trials as f64).round() as usize - c.false_detections
+    };
+    for c in [half, full, off] {
+        eprintln!(
+            "{}: detected {} / {} ({} false), cues per trench on the object {:.2}, in soil {:.2}",
+            c.controller,
+            (c.detection_rate * c.trials as f64).round(),
+            c.trials,
+            c.false_detections,
+            c.cues_on_object_mean,
+            c.cues_in_soil_mean
+        );
+        // the earlier stall rule made 14 false detections of 20 with "half" (soil stalls)
+        assert!(c.false_detections <= 3, "{}: {} false detections", c.controller, c.false_detections);
+    }
+    assert!(true_detections(half) >= 10 && true_detections(full) >= 8, "{s:?}");
+    assert!(true_detections(half) > true_detections(off) && true_detections(full) > true_detections(off), "{s:?}");
 }
