@@ -145,7 +145,8 @@ impl Spec {
     /// path's start, valve-io, supervisor, planner, and the haptic process playing the scripted
     /// dig cycle repeatedly; the watchdog requires all of them.
     pub fn real_services() -> Self {
-        let all = vec![ServiceId::SimPlant, ServiceId::ValveIo, ServiceId::Supervisor, ServiceId::Planner, ServiceId::Haptic];
+        let all =
+            vec![ServiceId::SimPlant, ServiceId::ValveIo, ServiceId::Supervisor, ServiceId::Planner, ServiceId::Haptic];
         let mut services = vec![ServiceId::Watchdog];
         services.extend(&all);
         Self {
@@ -154,7 +155,9 @@ impl Spec {
             programs: vec![],
             extra_args: vec![(
                 ServiceId::Haptic,
-                ["--device", "scripted", "--path", "dig", "--lead-in", "0.5", "--cycles", "100"].map(String::from).to_vec(),
+                ["--device", "scripted", "--path", "dig", "--lead-in", "0.5", "--cycles", "100"]
+                    .map(String::from)
+                    .to_vec(),
             )],
             lockstep: false,
             extra_toml: "initial_wrist_pose = [0.0, 2.1, 0.6, 1.2]\n".into(),

@@ -314,11 +314,16 @@ fn a_stalling_producer_is_held_then_released_and_a_hung_one_stays_held() -> anyh
         let around: Vec<(u64, u64)> = widest.map_or(vec![], |(a, b)| {
             l.heartbeats
                 .iter()
-                .filter(|r| r.s.header.source == ServiceId::ValveIo as u32 && r.s.header.tick + 5 > a && r.s.header.tick < b + 5)
+                .filter(|r| {
+                    r.s.header.source == ServiceId::ValveIo as u32 && r.s.header.tick + 5 > a && r.s.header.tick < b + 5
+                })
                 .map(|r| (r.s.header.tick, r.at_ns / 1000))
                 .collect()
         });
-        panic!("the producer did not stall: widest gap of its heartbeat ticks {widest:?}, valve-io beats inside {vio_in:?}, {} producer beats; valve-io (tick, rx µs) around: {around:?}", sup.len());
+        panic!(
+            "the producer did not stall: widest gap of its heartbeat ticks {widest:?}, valve-io beats inside {vio_in:?}, {} producer beats; valve-io (tick, rx µs) around: {around:?}",
+            sup.len()
+        );
     }
     h.run_for(Duration::from_millis(400))?;
     let (from, to) = stall_window(&h.probe.log).expect("stall");

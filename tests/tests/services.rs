@@ -73,11 +73,18 @@ fn kill_9_of_planner_supervisor_and_haptic_mid_motion_holds_restarts_only_it_and
     for victim in [ServiceId::Planner, ServiceId::Supervisor, ServiceId::Haptic] {
         // mid-motion: released and the spools commanded away from neutral
         h.wait_for_motion(MOTION_TIMEOUT)?;
-        let others: Vec<_> = [ServiceId::Watchdog, ServiceId::SimPlant, ServiceId::ValveIo, ServiceId::Supervisor, ServiceId::Planner, ServiceId::Haptic]
-            .into_iter()
-            .filter(|s| *s != victim)
-            .map(|s| (s, h.pid(s), h.restarts(s)))
-            .collect();
+        let others: Vec<_> = [
+            ServiceId::Watchdog,
+            ServiceId::SimPlant,
+            ServiceId::ValveIo,
+            ServiceId::Supervisor,
+            ServiceId::Planner,
+            ServiceId::Haptic,
+        ]
+        .into_iter()
+        .filter(|s| *s != victim)
+        .map(|s| (s, h.pid(s), h.restarts(s)))
+        .collect();
         let pid = h.signal(victim, libc::SIGKILL)?;
         let what = format!("kill -9 {}", victim.name());
         h.run_for(Duration::from_millis(400))?;
@@ -124,7 +131,8 @@ fn kill_9_of_planner_supervisor_and_haptic_mid_motion_holds_restarts_only_it_and
             l.safety.last().is_some_and(|r| r.s.hold == 0 && r.s.header.tick > hold_tick)
         })?;
         assert!(released, "{what}: not released after the restart:\n{}{}", h.system.status(), h.logs());
-        let release_tick = h.probe.log.safety.iter().find(|r| r.s.header.tick > hold_tick && r.s.hold == 0).unwrap().s.header.tick;
+        let release_tick =
+            h.probe.log.safety.iter().find(|r| r.s.header.tick > hold_tick && r.s.hold == 0).unwrap().s.header.tick;
         report(&what, "hold until release (restart + healthy + settle)", format!("{} ms", release_tick - hold_tick));
         restarted.push(victim);
         assert_eq!(h.restarts(victim), 1, "{what}: restarted once");
@@ -150,8 +158,16 @@ fn kill_9_of_planner_supervisor_and_haptic_mid_motion_holds_restarts_only_it_and
         assert!(n > 10 || next_hold < release_tick + 60, "{what}: {n} position commands after the release");
         assert!(err < 0.01, "{what}: commanded position {:.1} mm from the measured one after the release", err * 1e3);
         let (_, step_1s, _) = command_vs_measured(&h.probe.log, release_tick, (release_tick + 500).min(next_hold));
-        assert!(step_1s < 0.002, "{what}: commanded position jumped {:.2} mm in one tick after the release", step_1s * 1e3);
-        report(&what, "after release: max |y_d − y| (60 ms), max y_d step (500 ms)", format!("{:.2} mm, {:.3} mm", err * 1e3, step_1s * 1e3));
+        assert!(
+            step_1s < 0.002,
+            "{what}: commanded position jumped {:.2} mm in one tick after the release",
+            step_1s * 1e3
+        );
+        report(
+            &what,
+            "after release: max |y_d − y| (60 ms), max y_d step (500 ms)",
+            format!("{:.2} mm, {:.3} mm", err * 1e3, step_1s * 1e3),
+        );
     }
     assert_eq!(restarted.len(), 3);
     Ok(())
@@ -226,7 +242,11 @@ fn demo_in_real_time_runs_the_elbow_and_reports_latency() -> anyhow::Result<()> 
     let lat = &p["latency_us"];
     println!(
         "DEMO real time elbow (9 s): latency p50 {} µs p99 {} µs p99.9 {} µs max {} µs over {} cycles; holds {}; misses {}; max |Δ(r,z)| {:.2} cm",
-        lat["p50"], lat["p99"], lat["p999"], lat["max"], lat["cycles"],
+        lat["p50"],
+        lat["p99"],
+        lat["p999"],
+        lat["max"],
+        lat["cycles"],
         p["safety_holds"].as_array().map_or(0, Vec::len),
         p["deadline_misses"],
         p["max_abs_rz_error_m"].as_f64().unwrap_or(f64::NAN) * 100.0
@@ -245,7 +265,13 @@ fn demo_in_real_time_runs_the_elbow_and_reports_latency() -> anyhow::Result<()> 
 
 /// Wait for the release after `after_tick`, check that only `victim` was restarted and that motion
 /// resumes without a jump; returns the release tick.
-fn recovered(h: &mut Harness, victim: ServiceId, pid: u32, after_tick: u64, others: &[(ServiceId, Option<u32>, u32)]) -> anyhow::Result<u64> {
+fn recovered(
+    h: &mut Harness,
+    victim: ServiceId,
+    pid: u32,
+    after_tick: u64,
+    others: &[(ServiceId, Option<u32>, u32)],
+) -> anyhow::Result<u64> {
     let what = format!("kill -9 {}", victim.name());
     let released = h.wait_until(Duration::from_secs(10), |l| {
         l.safety.last().is_some_and(|r| r.s.hold == 0 && r.s.header.tick > after_tick)
@@ -261,20 +287,36 @@ fn recovered(h: &mut Harness, victim: ServiceId, pid: u32, after_tick: u64, othe
     }
     h.wait_for_motion(MOTION_TIMEOUT)?;
     h.run_for(Duration::from_millis(500))?;
-    let next_hold =
-        h.probe.log.safety.iter().find(|r| r.s.header.tick > release_tick && r.s.hold == 1).map_or(u64::MAX, |r| r.s.header.tick);
+    let next_hold = h
+        .probe
+        .log
+        .safety
+        .iter()
+        .find(|r| r.s.header.tick > release_tick && r.s.hold == 1)
+        .map_or(u64::MAX, |r| r.s.header.tick);
     let (err, _, _) = command_vs_measured(&h.probe.log, release_tick, (release_tick + 60).min(next_hold));
     let (_, step, _) = command_vs_measured(&h.probe.log, release_tick, (release_tick + 500).min(next_hold));
     assert!(err < 0.01, "{what}: commanded position {:.1} mm from the measured one after the release", err * 1e3);
     assert!(step < 0.002, "{what}: commanded position jumped {:.2} mm in one tick after the release", step * 1e3);
-    report(&what, "after release: max |y_d − y| (60 ms), max y_d step (500 ms)", format!("{:.2} mm, {:.3} mm", err * 1e3, step * 1e3));
+    report(
+        &what,
+        "after release: max |y_d − y| (60 ms), max y_d step (500 ms)",
+        format!("{:.2} mm, {:.3} mm", err * 1e3, step * 1e3),
+    );
     Ok(release_tick)
 }
 
 #[test]
 fn kill_9_of_valve_io_and_of_the_watchdog_on_the_real_system_fails_safe_and_recovers() -> anyhow::Result<()> {
     let mut h = Harness::start("real_kill_vio_wd", Spec::real_services())?;
-    let all = [ServiceId::Watchdog, ServiceId::SimPlant, ServiceId::ValveIo, ServiceId::Supervisor, ServiceId::Planner, ServiceId::Haptic];
+    let all = [
+        ServiceId::Watchdog,
+        ServiceId::SimPlant,
+        ServiceId::ValveIo,
+        ServiceId::Supervisor,
+        ServiceId::Planner,
+        ServiceId::Haptic,
+    ];
     for victim in [ServiceId::ValveIo, ServiceId::Watchdog] {
         h.wait_for_motion(MOTION_TIMEOUT)?;
         let others: Vec<_> = all.into_iter().filter(|s| *s != victim).map(|s| (s, h.pid(s), h.restarts(s))).collect();
@@ -295,7 +337,11 @@ fn kill_9_of_valve_io_and_of_the_watchdog_on_the_real_system_fails_safe_and_reco
         assert!(relay <= bound, "{what}: relay open at tick {relay}, last heartbeat {hb}");
         report(&what, "plant enable relay open after the last heartbeat", format!("{} ms", relay - hb));
         if let Some(t) = log.plant.iter().find(|r| r.s.header.tick >= relay && r.s.spool_position_m[1].abs() < 0.1e-3) {
-            report(&what, "plant boom spool < 0.1 mm after the relay opened", format!("{} ms", t.s.header.tick - relay));
+            report(
+                &what,
+                "plant boom spool < 0.1 mm after the relay opened",
+                format!("{} ms", t.s.header.tick - relay),
+            );
         }
         let after = match victim {
             ServiceId::ValveIo => {
@@ -312,7 +358,13 @@ fn kill_9_of_valve_io_and_of_the_watchdog_on_the_real_system_fails_safe_and_reco
             }
             _ => {
                 // valve-io goes neutral by itself on the stale verdict
-                let last_verdict = log.safety.iter().filter(|r| r.s.header.source == ServiceId::Watchdog as u32).map(|r| r.s.header.tick).max().unwrap_or(hb);
+                let last_verdict = log
+                    .safety
+                    .iter()
+                    .filter(|r| r.s.header.source == ServiceId::Watchdog as u32)
+                    .map(|r| r.s.header.tick)
+                    .max()
+                    .unwrap_or(hb);
                 let neutral = log
                     .inputs
                     .iter()

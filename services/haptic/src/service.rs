@@ -300,10 +300,12 @@ pub fn seen_from_truth(
     let point = if distal { henre_machine::ControlPoint::Distal } else { henre_machine::ControlPoint::Proximal };
     let p = machine.forward(&truth.joint_position, point);
     let fill = truth.bucket_volume_m3 / bucket_capacity_m3;
-    let ground_z_m =
-        if truth.ground_known == 1 && truth.ground_z_under_tip_m.is_finite() { truth.ground_z_under_tip_m } else { f64::NAN };
-    let scene =
-        crate::operator::Scene { bucket_fill: if fill.is_finite() { fill } else { f64::NAN }, ground_z_m };
+    let ground_z_m = if truth.ground_known == 1 && truth.ground_z_under_tip_m.is_finite() {
+        truth.ground_z_under_tip_m
+    } else {
+        f64::NAN
+    };
+    let scene = crate::operator::Scene { bucket_fill: if fill.is_finite() { fill } else { f64::NAN }, ground_z_m };
     Some(([p.theta, p.r, p.z, p.phi], scene))
 }
 

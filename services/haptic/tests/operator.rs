@@ -136,7 +136,9 @@ fn skilled_operators_detect_sooner_than_novices() {
         (n, hits, delay / n.max(1) as f64)
     };
     let (novice, expert) = (trial(0.1), trial(0.9));
-    eprintln!("8 trenches (detections, cues felt, mean s from the first cue to the report): novice {novice:?}, expert {expert:?}");
+    eprintln!(
+        "8 trenches (detections, cues felt, mean s from the first cue to the report): novice {novice:?}, expert {expert:?}"
+    );
     assert!(expert.0 >= novice.0 && expert.0 >= 6, "{novice:?} vs {expert:?}");
     assert!(expert.2 + 0.5 < novice.2, "experts report sooner: {novice:?} vs {expert:?}");
     assert!(expert.1 < novice.1, "and hit the object fewer times before: {novice:?} vs {expert:?}");

@@ -156,7 +156,13 @@ fn every_split_restores_passivity_on_a_stiff_contact() {
         let on = simulate(true, 1.0, alpha, 8.0);
         eprintln!(
             "α = {alpha}: off min V_s {:.1} J, late p-p {:.0} N, losses {}; on min V_s {:.3} J, late p-p {:.0} N, losses {}, mean {:.0} N",
-            off.min_energy_j, off.late_pp_n, off.contact_losses, on.min_energy_j, on.late_pp_n, on.contact_losses, on.mean_late_force_n
+            off.min_energy_j,
+            off.late_pp_n,
+            off.contact_losses,
+            on.min_energy_j,
+            on.late_pp_n,
+            on.contact_losses,
+            on.mean_late_force_n
         );
         assert!(off.min_energy_j < -1.0 && off.late_pp_n > 2000.0, "α = {alpha}: {:?}", off.min_energy_j);
         // ε = 10 J (off: −207 kJ): with α = 1 the cut-off β1 reaches β2 one cycle late, −9.3 J;

@@ -84,12 +84,9 @@ fn shaping_force_is_the_wrench_at_the_control_point() {
     assert!((est_tip[2] - want[2]).abs() < tol, "{est_tip:?}");
     assert!((est_wrist[2] - wrist_torque(&m, &q, want)).abs() < tol, "{est_wrist:?}");
     assert!((est_wrist[2] - est_tip[2]).abs() > 1000.0, "a 6 kN tip force has a lever: {est_wrist:?}");
-    for (got, exp) in [
-        (wrist_from_tip, est_wrist),
-        (wrist_from_wrist, est_wrist),
-        (tip_from_tip, est_tip),
-        (tip_from_wrist, est_tip),
-    ] {
+    for (got, exp) in
+        [(wrist_from_tip, est_wrist), (wrist_from_wrist, est_wrist), (tip_from_tip, est_tip), (tip_from_wrist, est_tip)]
+    {
         for i in 0..3 {
             assert!((got[i] - exp[i]).abs() < tol, "{got:?} vs {exp:?}");
         }

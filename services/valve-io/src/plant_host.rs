@@ -78,7 +78,11 @@ impl Section for SimPlantSection {
         if let Some(p) = &self.initial_wrist_pose
             && p.iter().any(|x| !x.is_finite())
         {
-            return Err(ConfigError::invalid("initial_wrist_pose", format!("{p:?}"), "four finite numbers [θ rad, r m, z m, φ rad]"));
+            return Err(ConfigError::invalid(
+                "initial_wrist_pose",
+                format!("{p:?}"),
+                "four finite numbers [θ rad, r m, z m, φ rad]",
+            ));
         }
         Ok(())
     }
