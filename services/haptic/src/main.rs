@@ -18,7 +18,7 @@
 
 use anyhow::Context;
 use henre_haptic::service::{Backend, ServiceOptions};
-use henre_haptic::service::{DEFAULT_BUCKET_CAPACITY_M3, seen_from_truth};
+use henre_haptic::service::seen_from_truth;
 use henre_haptic::{HapticConfig, HapticDevice, HapticInterface};
 use henre_machine::Machine;
 use henre_runtime::{Runtime, config_error};
@@ -98,7 +98,7 @@ fn run() -> anyhow::Result<()> {
         let mut display = o.display;
         if watch_truth
             && let Some(tr) = truth.get(&tick)
-            && let Some((pose, scene)) = seen_from_truth(&machine, tr, distal, DEFAULT_BUCKET_CAPACITY_M3)
+            && let Some((pose, scene)) = seen_from_truth(&machine, tr, distal)
         {
             display.bucket_pose = pose;
             if let Some(op) = backend.operator_mut() {

@@ -280,26 +280,22 @@ impl ServiceOptions {
     }
 }
 
-/// Default bucket capacity used for the fill the simulated operator sees (m³; the soil model's
-/// default bucket).
-pub const DEFAULT_BUCKET_CAPACITY_M3: f64 = 0.07;
-
 /// What the simulated operator sees on the simulator's display (§6.3) from the plant's ground
 /// truth: the bucket pose of the control point (forward kinematics of the true joints) and the
-/// scene (bucket fill = volume / capacity, the ground under the tip when the plant has one).
+/// scene (bucket fill = volume / the machine file's bucket capacity, the ground under the tip
+/// when the plant has one).
 /// `None` if the truth is not finite.
 pub fn seen_from_truth(
     machine: &henre_machine::Machine,
     truth: &henre_shared_types::PlantTruth,
     distal: bool,
-    bucket_capacity_m3: f64,
 ) -> Option<([f64; 4], crate::operator::Scene)> {
     if !truth.joint_position.iter().all(|v| v.is_finite()) {
         return None;
     }
     let point = if distal { henre_machine::ControlPoint::Distal } else { henre_machine::ControlPoint::Proximal };
     let p = machine.forward(&truth.joint_position, point);
-    let fill = truth.bucket_volume_m3 / bucket_capacity_m3;
+    let fill = truth.bucket_volume_m3 / machine.bucket.capacity_m3;
     let ground_z_m = if truth.ground_known == 1 && truth.ground_z_under_tip_m.is_finite() {
         truth.ground_z_under_tip_m
     } else {
@@ -513,7 +509,7 @@ mod tests {
             .unwrap()
             .joints;
         let truth = henre_shared_types::PlantTruth { joint_position: q, bucket_volume_m3: 0.035, ..Default::default() };
-        let (pose, scene) = seen_from_truth(&m, &truth, false, 0.07).unwrap();
+        let (pose, scene) = seen_from_truth(&m, &truth, false).unwrap();
         assert!(
             (pose[0] - 0.1).abs() < 1e-9
                 && (pose[1] - 2.0).abs() < 1e-9
@@ -524,11 +520,11 @@ mod tests {
         assert!((scene.bucket_fill - 0.5).abs() < 1e-12);
         assert!(scene.ground_z_m.is_nan(), "no ground in the truth: none seen");
         let grounded = henre_shared_types::PlantTruth { ground_known: 1, ground_z_under_tip_m: -0.3, ..truth };
-        assert_eq!(seen_from_truth(&m, &grounded, false, 0.07).unwrap().1.ground_z_m, -0.3);
-        let (tip, _) = seen_from_truth(&m, &truth, true, 0.07).unwrap();
+        assert_eq!(seen_from_truth(&m, &grounded, false).unwrap().1.ground_z_m, -0.3);
+        let (tip, _) = seen_from_truth(&m, &truth, true).unwrap();
         assert!((tip[1] - pose[1]).abs() > 0.1, "the tip is not the wrist");
         let bad = henre_shared_types::PlantTruth { joint_position: [f64::NAN; 4], ..Default::default() };
-        assert!(seen_from_truth(&m, &bad, false, 0.07).is_none());
+        assert!(seen_from_truth(&m, &bad, false).is_none());
     }
 
     #[test]
