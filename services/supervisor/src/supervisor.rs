@@ -14,6 +14,13 @@
 //!    direction-dependent anti-windup limits; P-only when K_Q = 0;
 //! 7. spool voltage from Q_in through the machine's valve characteristic (inverse dead band).
 //!
+//! Opt-in for loads that overrun the meter-out orifice and valves whose true overlap differs
+//! from the machine file's (all off by default; the closed loop's hifi `flow-*` cycles turn them
+//! on, docs/hydraulic-control.md): the overrunning-load gain schedule on G_CQ's error
+//! (`overrun_gain`), the overrun flow gain on Q_in (`load_flow_gain`), the band-limited
+//! pressure feedback while the load overruns (`PressureFeedback`) and the dead-band search
+//! (`DeadBandSearch`).
+//!
 //! Pressure: P_LSi from the sign of v*_dc and the port pressures, P_sd,raw = max P_LSi, MWMF,
 //! fall-rate limit, + margin, clamp to [floor, max]; V_p from the relief map at Q_min. Under
 //! hydro-mechanical LS the relief voltage is at its maximum (no request); under constant
@@ -242,7 +249,7 @@ pub struct Supervisor {
 /// loop gain K_flow · K_Q stays near its design value; 1 otherwise (f ≤ 1, at rest, P_in above).
 #[inline]
 fn overrun_gain(v_star: f64, p_cap: f64, p_rod: f64, ar: CylinderAreas, margin_pa: f64, threshold_pa: f64) -> f64 {
-    if v_star == 0.0 || !(threshold_pa > 0.0) || !(margin_pa > 0.0) {
+    if v_star == 0.0 || threshold_pa.is_nan() || threshold_pa <= 0.0 || margin_pa.is_nan() || margin_pa <= 0.0 {
         return 1.0;
     }
     let (p_in, p_out, ratio) =
@@ -263,7 +270,7 @@ fn overrun_gain(v_star: f64, p_cap: f64, p_rod: f64, ar: CylinderAreas, margin_p
 /// mode (∂Q/∂P) is kept — an instantaneous f would make the meter-out an ideal flow source.
 #[inline]
 fn load_flow_gain(v_star: f64, load_force_n: f64, ar: CylinderAreas, margin_pa: f64) -> f64 {
-    if v_star == 0.0 || !(margin_pa > 0.0) || !load_force_n.is_finite() {
+    if v_star == 0.0 || margin_pa.is_nan() || margin_pa <= 0.0 || !load_force_n.is_finite() {
         return 1.0;
     }
     let (p_l, ratio) = if v_star > 0.0 {
@@ -547,10 +554,10 @@ impl Supervisor {
                 );
             }
             let limits = FlowLimits::for_direction(tr.v_dc_star[i], a.rated_flow_m3s, a.rated_flow_m3s);
-            if let (Some((step_m, move_m, max_m)), Vel2Flow::Cylinder(_)) = (self.search, a.vel2flow) {
-                if a.search.step(tr.v_dc_star[i], tr.y_f[i], step_m, move_m, max_m) {
-                    e_q = 0.0;
-                }
+            if let (Some((step_m, move_m, max_m)), Vel2Flow::Cylinder(_)) = (self.search, a.vel2flow)
+                && a.search.step(tr.v_dc_star[i], tr.y_f[i], step_m, move_m, max_m)
+            {
+                e_q = 0.0;
             }
             let q_in = a.compensator.step(e_q, q_cmd, limits);
             let mut q_valve = q_in;
