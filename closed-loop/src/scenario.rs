@@ -234,12 +234,9 @@ fn diagonal_cycles() -> TaskPath {
 /// 20 Hz (less sensor noise through the lead into the boom's oil-column mode; GM 7.9 at 7.5 Hz,
 /// PM 82° at 0.8 Hz instead of 8.7 at 10.9 Hz, 86°). With it the achieved r–z direction stays
 /// within 5° of the commanded one while γ < 1 on the hifi plant (docs/hydraulic-control.md).
+/// Same as [`SupervisorConfig::with_overrunning_load_preset`].
 pub fn overrunning_load_controller(sup: &mut SupervisorConfig) {
-    sup.overrun_flow_gain_tau_s = Some(0.3);
-    sup.overrun_pressure_feedback_m3s_pa = Some(2e-11);
-    sup.overrun_pressure_feedback_band_hz = [1.5, 5.0];
-    sup.dead_band_search_m_s = Some(0.7e-3);
-    sup.state_filter.cutoff_hz = 10.0;
+    *sup = sup.clone().with_overrunning_load_preset();
 }
 
 /// Actuators `[θ1, y2, y3, y4]` with the wrist at (r, z) and φ = [`PATH_PHI_RAD`].

@@ -84,6 +84,10 @@ fn service_found_errors_exit_78_and_relative_paths_resolve_against_the_deploymen
         ("henre-planner", &[], machine, &["machine file", "missing-machine.toml"]),
         ("henre-recorder", &["--out"], "", &["--out needs a file"]),
     ];
+    // one build check for all of them (under cargo each check is a `cargo build`)
+    let exes =
+        henre_launcher::find_executables(&["henre-sim-plant", "henre-supervisor", "henre-planner", "henre-recorder"])?;
+    let exe_path = |name: &str| exes.iter().find(|p| p.ends_with(name)).cloned().expect("looked up above");
     let p = dir.join("deployment.toml");
     for (exe, args, extra, needles) in cases {
         // `extra` goes right after the [deployment] keys (the machine line belongs there)
@@ -92,7 +96,7 @@ fn service_found_errors_exit_78_and_relative_paths_resolve_against_the_deploymen
             prefix.as_str()
         );
         std::fs::write(&p, text)?;
-        let out = std::process::Command::new(henre_launcher::find_executable(exe)?)
+        let out = std::process::Command::new(exe_path(exe))
             .arg("--deployment")
             .arg(&p)
             .args(args)

@@ -1,4 +1,5 @@
-//! One whole supervisor cycle (4 actuators + flow limiter + ELS/MWMF + relief map) against a
+//! One whole supervisor cycle (4 actuators + flow limiter + ELS/MWMF + relief map; also with the
+//! overrunning-load preset) against a
 //! same-run baseline: validating the two input samples, the first thing any consumer of them
 //! must do. Run:
 //! `cargo bench -p henre-supervisor --bench supervisor_step -- --measurement-time 3 --warm-up-time 1`
@@ -58,6 +59,16 @@ fn bench(c: &mut Criterion) {
     let mut s = Supervisor::new(&SupervisorConfig::default(), &machine).expect("supervisor");
     let mut k = 0usize;
     g.bench_function("step_els_mwmf_limiter", |b| {
+        b.iter(|| {
+            let (f, cmd) = &data[k & 1023];
+            k += 1;
+            black_box(s.step(black_box(f), black_box(cmd)))
+        })
+    });
+    let preset = SupervisorConfig::default().with_overrunning_load_preset();
+    let mut s = Supervisor::new(&preset, &machine).expect("supervisor");
+    let mut k = 0usize;
+    g.bench_function("step_overrunning_load_preset", |b| {
         b.iter(|| {
             let (f, cmd) = &data[k & 1023];
             k += 1;

@@ -253,6 +253,25 @@ fn check(field: &'static str, value: f64, ok: bool, range: &'static str) -> Resu
 }
 
 impl SupervisorConfig {
+    /// The overrunning-load preset on top of this config: the opt-in pieces for a load that
+    /// overruns its meter-out orifice (the boom lowering under its weight) and a spool overlap
+    /// wider than the machine file's — the overrun flow gain from the load pressure low-passed
+    /// over 0.3 s, the band-limited pressure feedback while the load overruns (2·10⁻¹¹ m³/(s·Pa),
+    /// 1.5–5 Hz), the dead-band search (0.7 mm/s) — and the state filter G_f at 10 Hz instead of
+    /// 20 Hz. Loop margins then GM 7.9 at 7.5 Hz, PM 82° at 0.8 Hz instead of Table 4.1's 8.7 at
+    /// 10.9 Hz, 86°, so it is not the default. Needs pressure-compensated sections. In TOML:
+    /// `overrun_flow_gain_tau_s = 0.3`, `overrun_pressure_feedback_m3s_pa = 2e-11`,
+    /// `overrun_pressure_feedback_band_hz = [1.5, 5.0]`, `dead_band_search_m_s = 7e-4`,
+    /// `[state_filter] cutoff_hz = 10`. docs/hydraulic-control.md measures it.
+    pub fn with_overrunning_load_preset(mut self) -> Self {
+        self.overrun_flow_gain_tau_s = Some(0.3);
+        self.overrun_pressure_feedback_m3s_pa = Some(2e-11);
+        self.overrun_pressure_feedback_band_hz = [1.5, 5.0];
+        self.dead_band_search_m_s = Some(0.7e-3);
+        self.state_filter.cutoff_hz = 10.0;
+        self
+    }
+
     /// Parse and validate.
     pub fn from_toml_str(s: &str) -> Result<Self, SupervisorConfigError> {
         let c: Self = toml::from_str(s).map_err(|e| SupervisorConfigError::Toml(e.to_string()))?;
@@ -373,6 +392,20 @@ impl SupervisorConfig {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_overrunning_load_preset_is_valid_and_its_toml_is_the_same() {
+        let p = SupervisorConfig::default().with_overrunning_load_preset();
+        p.validate().expect("the preset validates");
+        assert_ne!(p, SupervisorConfig::default());
+        let t = SupervisorConfig::from_toml_str(
+            "overrun_flow_gain_tau_s = 0.3\noverrun_pressure_feedback_m3s_pa = 2e-11\n\
+             overrun_pressure_feedback_band_hz = [1.5, 5.0]\ndead_band_search_m_s = 7e-4\n\
+             [state_filter]\ncutoff_hz = 10\n",
+        )
+        .expect("the documented TOML parses");
+        assert_eq!(t, p, "the doc's TOML must give the preset");
+    }
 
     #[test]
     fn defaults_are_valid_and_the_thesis_values() {
