@@ -18,8 +18,10 @@ static GLOBAL: henre_alloc_counter::CountingAllocator = henre_alloc_counter::Cou
 fn step_never_allocates() {
     let machine = Machine::jd47();
     for regulator in [RegulatorMode::ElectronicLs, RegulatorMode::ConstantPressure, RegulatorMode::HydroMechanicalLs] {
-        for compensated in [true, false] {
-            let cfg = SupervisorConfig { regulator, pressure_compensated: compensated, ..Default::default() };
+        for (compensated, preset) in [(true, false), (false, false), (true, true)] {
+            let base = SupervisorConfig { regulator, pressure_compensated: compensated, ..Default::default() };
+            // the overrunning-load preset (its filters, the dead-band search) needs compensators
+            let cfg = if preset { base.with_overrunning_load_preset() } else { base };
             let mut s = Supervisor::new(&cfg, &machine).unwrap();
             let y0 = mid_pose(&machine);
             // The counter itself works: a Vec allocates.
@@ -40,7 +42,10 @@ fn step_never_allocates() {
                     }
                 }
             });
-            assert_eq!(n, 0, "{regulator:?}, compensated = {compensated}: {n} allocations in 5000 steps");
+            assert_eq!(
+                n, 0,
+                "{regulator:?}, compensated = {compensated}, overrunning-load preset = {preset}: {n} allocations in 5000 steps"
+            );
             assert!(s.faults().sensor >= 5);
         }
     }
