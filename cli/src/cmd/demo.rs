@@ -49,7 +49,6 @@ const STARTUP_S: f64 = 1.5;
 /// Rest after the path.
 const TAIL_S: f64 = 1.0;
 
-
 #[derive(clap::Args, Debug)]
 pub struct DemoArgs {
     /// Lockstep: driven by the plant's clock, deterministic, as fast as the CPU allows.
@@ -165,7 +164,8 @@ pub fn run(args: DemoArgs) -> anyhow::Result<()> {
         reports.push(r);
     }
     let total = t0.elapsed().as_secs_f64();
-    let summary = serde_json::json!({ "phases": reports, "wall_s": total, "run_dir": args.run_dir.display().to_string() });
+    let summary =
+        serde_json::json!({ "phases": reports, "wall_s": total, "run_dir": args.run_dir.display().to_string() });
     std::fs::create_dir_all(&args.run_dir)?;
     let summary_path = args.run_dir.join("summary.json");
     std::fs::write(&summary_path, serde_json::to_string_pretty(&summary)? + "\n")
@@ -213,7 +213,14 @@ fn run_phase(args: &DemoArgs, phase: &str, machine: &Machine, stop: &StopFlag) -
     );
     let mut extra_args = vec![(
         ServiceId::Haptic,
-        vec!["--device".into(), "scripted".into(), "--path".into(), path.into(), "--lead-in".into(), format!("{LEAD_IN_S}")],
+        vec![
+            "--device".into(),
+            "scripted".into(),
+            "--path".into(),
+            path.into(),
+            "--lead-in".into(),
+            format!("{LEAD_IN_S}"),
+        ],
     )];
     if !args.lockstep {
         extra_args.push((
@@ -442,12 +449,40 @@ fn analyse(recs: &[Recorded], machine: &Machine) -> Analysis {
         .map(|s| (s.x_ref[1] - s.x_meas[1]).hypot(s.x_ref[2] - s.x_meas[2]))
         .filter(|e| e.is_finite())
         .fold(f64::NAN, f64::max);
-    Analysis { samples, metrics: m, max_rz_error_m, deadline_misses, first_release_tick: first_release.map(|k| k - k0), holds }
+    Analysis {
+        samples,
+        metrics: m,
+        max_rz_error_m,
+        deadline_misses,
+        first_release_tick: first_release.map(|k| k - k0),
+        holds,
+    }
+}
+
+/// What the tracking error of a phase is made of, beyond the controller: the scripted operator
+/// plays its path by the clock, whatever the machine does.
+fn tracking_note(phase: &str, gamma_active_fraction: f64) -> Option<&'static str> {
+    match phase {
+        "elbow" if gamma_active_fraction > 0.0 => Some(
+            "the scripted Elbow is played by the clock: its 5 s legs ask more pump flow than the flow limiter leaves, \
+             so while γ < 1 the wrist lags along the path (direction kept); in process, with path time-scaling, \
+             `henre sim run --scenario elbow --json` meets the thesis's 2 cm envelope",
+        ),
+        "dig" => Some(
+            "the scripted dig cycle does not wait for the bucket: in the soil the cut resists it (P_s up to the relief) \
+             and the bucket falls behind its path — the soil's resistance, not a tracking fault; `henre dig` runs the \
+             simulated operator, who feels the force and adapts",
+        ),
+        _ => None,
+    }
 }
 
 fn print_phase(r: &PhaseReport) {
     let m = &r.metrics;
-    println!("== {} ({} path, {}, plant {}, {}, seed {}): {} ticks in {:.1} s", r.phase, r.path, r.scenario, r.plant, r.clock, r.seed, r.ticks, r.wall_s);
+    println!(
+        "== {} ({} path, {}, plant {}, {}, seed {}): {} ticks in {:.1} s",
+        r.phase, r.path, r.scenario, r.plant, r.clock, r.seed, r.ticks, r.wall_s
+    );
     println!(
         "  tracking (wrist, after 1 s): max |Δr| {:.2} cm, max |Δz| {:.2} cm, max |Δ(r,z)| {:.2} cm, rms Δr {:.2} cm, rms Δz {:.2} cm, max |Δφ| {:.2}°",
         m.max_abs_dr_m * 100.0,
@@ -464,6 +499,9 @@ fn print_phase(r: &PhaseReport) {
         m.min_gamma,
         m.gamma_active_fraction * 100.0
     );
+    if let Some(why) = tracking_note(&r.phase, m.gamma_active_fraction) {
+        println!("  ({why})");
+    }
     let misses: Vec<String> = r.deadline_misses.iter().map(|(n, k)| format!("{n} {k}")).collect();
     println!("  deadline misses (after the release): {}", misses.join(", "));
     match &r.latency_us {
