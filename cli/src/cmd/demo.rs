@@ -351,7 +351,9 @@ fn analyse(recs: &[Recorded], machine: &Machine) -> Analysis {
     }
     let k0 = ticks.keys().next().copied().unwrap_or(0);
     let k_last = ticks.keys().next_back().copied().unwrap_or(0);
-    // safety: the first release, then every hold entered (not the last 50 ms)
+    // the plant's last tick: after it the services see no more frames and stop being healthy
+    let k_plant_last = ticks.iter().rev().find(|(_, t)| t.sensors.is_some()).map_or(k_last, |(&k, _)| k);
+    // safety: the first release, then every hold entered while the plant ran (not its last 50 ms)
     let mut first_release = None;
     let mut holds: Vec<HoldJson> = Vec::new();
     let mut held_since: Option<usize> = None;
@@ -362,7 +364,7 @@ fn analyse(recs: &[Recorded], machine: &Machine) -> Analysis {
             first_release = Some(k);
         }
         if first_release.is_some() {
-            if s.hold == 1 && prev_hold == 0 && k + 50 < k_last {
+            if s.hold == 1 && prev_hold == 0 && k + 50 < k_plant_last {
                 holds.push(HoldJson {
                     tick: k - k0,
                     ticks_held: 0,

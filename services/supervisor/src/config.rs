@@ -208,6 +208,10 @@ pub struct SupervisorConfig {
     pub dead_band_search_max_m: f64,
     /// Relief-valve map; absent → [`ReliefMap::nominal`] (Fig. 4.13–4.14) until calibrated.
     pub relief_map: Option<ReliefMap>,
+    /// The `henre-supervisor` process: a cylinder command older than this many cycles is not
+    /// used (neutral valve command, state `Syncing`, so the watchdog holds). Default 3 (the
+    /// cab); a bench without real-time scheduling may allow more. Range [1, 1000].
+    pub command_stale_cycles: u32,
 }
 
 impl Default for SupervisorConfig {
@@ -233,6 +237,7 @@ impl Default for SupervisorConfig {
             dead_band_search_move_m: 0.15e-3,
             dead_band_search_max_m: 0.6e-3,
             relief_map: None,
+            command_stale_cycles: 3,
         }
     }
 }
@@ -293,6 +298,8 @@ impl SupervisorConfig {
         let p = self.period_s;
         check("period_s", p, (1e-4..=0.01).contains(&p), "[1e-4, 0.01] s")?;
         check("k_p", self.k_p, (0.0..=100.0).contains(&self.k_p), "[0, 100] 1/s")?;
+        let cs = self.command_stale_cycles;
+        check("command_stale_cycles", f64::from(cs), (1..=1000).contains(&cs), "[1, 1000] cycles")?;
         const SPEED: [&str; 4] = ["max_speed[0]", "max_speed[1]", "max_speed[2]", "max_speed[3]"];
         for (name, v) in SPEED.iter().zip(self.max_speed) {
             check(name, v, v > 0.0 && v <= 10.0, "(0, 10]")?;
@@ -392,6 +399,15 @@ impl SupervisorConfig {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn command_staleness_is_validated_and_read() {
+        let c = SupervisorConfig { command_stale_cycles: 0, ..SupervisorConfig::default() };
+        assert!(c.validate().unwrap_err().to_string().contains("command_stale_cycles"));
+        assert_eq!(SupervisorConfig::default().command_stale_cycles, 3, "the cab's value");
+        let t = SupervisorConfig::from_toml_str("command_stale_cycles = 10\n").unwrap();
+        assert_eq!(t.command_stale_cycles, 10);
+    }
 
     #[test]
     fn the_overrunning_load_preset_is_valid_and_its_toml_is_the_same() {

@@ -3,7 +3,8 @@
 //!
 //! Clocked by the sensor frame of tick k (lockstep trigger; in real time it wakes on the period
 //! boundary and spins briefly for it), with the planner's cylinder command of the same tick.
-//! A cylinder command older than [`COMMAND_STALE_TICKS`] is not used (neutral output, `Syncing`).
+//! A cylinder command older than `[supervisor] command_stale_cycles` (default 3) is not used
+//! (neutral output, `Syncing`: the planner is gone).
 //! The valve command carries `origin_ns` = the sensor frame's stamp (chain latency).
 //! The `[supervisor]` section of the deployment file is the library's `SupervisorConfig`;
 //! the machine comes from `[deployment].machine` (default: the embedded JD 47).
@@ -12,10 +13,6 @@ use henre_machine::Machine;
 use henre_runtime::{Runtime, config_error, usage_error};
 use henre_shared_types::{CylinderCommand, SensorFrame, ServiceId, ServiceState, ValveCommand, topic};
 use henre_supervisor::{Supervisor, SupervisorConfig};
-
-/// A cylinder command older than this many ticks is treated as absent (the planner is gone):
-/// neutral output, state `Syncing`.
-pub const COMMAND_STALE_TICKS: u64 = 3;
 
 fn main() -> std::process::ExitCode {
     // a configuration error exits 78 (EX_CONFIG): the launcher and systemd do not restart it
@@ -37,12 +34,13 @@ fn run() -> anyhow::Result<()> {
     let mut sensors = ipc.input::<SensorFrame>(topic::SENSOR_FRAME, 0)?.awaited().trigger_if(ls);
     let mut command = ipc.input::<CylinderCommand>(topic::CYLINDER_COMMAND, 0)?.awaited();
     let mut out = ipc.output::<ValveCommand>(topic::VALVE_COMMAND, ServiceId::Supervisor)?;
+    let stale_ticks = u64::from(cfg.command_stale_cycles);
     let mut cycle = rt.cycle()?;
     cycle.set_state(ServiceState::Syncing);
     rt.ready();
     while let Some(tick) = cycle.next(&mut [&mut sensors, &mut command])? {
         let s = sensors.get(&tick);
-        let c = command.get(&tick).filter(|c| tick.k.saturating_sub(c.header.tick) <= COMMAND_STALE_TICKS);
+        let c = command.get(&tick).filter(|c| tick.k.saturating_sub(c.header.tick) <= stale_ticks);
         let (mut v, origin, state) = match (s, c) {
             (Some(s), Some(c)) => {
                 let before = sup.faults();
