@@ -220,12 +220,22 @@ fn demo_in_lockstep_is_byte_identical_for_a_seed_and_tracks_the_elbow() -> anyho
     for (s, n) in p["deadline_misses"].as_object().expect("misses") {
         assert_eq!(n.as_u64(), Some(0), "{s} missed deadlines in lockstep");
     }
-    // the wrist follows the Elbow: max task error after 1 s below 15 cm, rms below 5 cm
+    // the wrist follows the Elbow through the processes within the thesis's envelopes after 1 s
+    // (|Δr|, |Δz| ≤ 2 cm, |Δφ| ≤ 1°): the scripted operator follows the bucket (`--pace follow`)
+    // while the flow limiter holds it back (measured, seeds 1, 2, 3, 7: 1.56–1.60 cm, Δφ ≤ 0.64°;
+    // played by the clock the same run lags 8 cm)
     let max = p["max_abs_rz_error_m"].as_f64().expect("tracking error");
-    assert!(max < 0.15, "max |Δ(r,z)| {max} m");
+    assert!(max < 0.02, "max |Δ(r,z)| {max} m");
+    let dphi = p["metrics"]["max_abs_dphi_rad"].as_f64().expect("Δφ");
+    assert!(dphi < 1f64.to_radians(), "max |Δφ| {dphi} rad");
+    assert!(
+        p["metrics"]["min_gamma"].as_f64().is_some_and(|g| g < 1.0),
+        "the flow limiter acted: {}",
+        p["metrics"]["min_gamma"]
+    );
     let rms_r = p["metrics"]["rms_dr_m"].as_f64().expect("rms");
     let rms_z = p["metrics"]["rms_dz_m"].as_f64().expect("rms");
-    assert!(rms_r < 0.05 && rms_z < 0.05, "rms Δr {rms_r}, Δz {rms_z}");
+    assert!(rms_r < 0.01 && rms_z < 0.01, "rms Δr {rms_r}, Δz {rms_z}");
     // the CSV export exists and has one row per recorded tick
     let csv = std::fs::read_to_string(base.join("a/elbow/run.csv"))?;
     assert!(csv.lines().count() > 10_000);

@@ -6,8 +6,10 @@
 //! events, with where the log (MCAP + CSV) and the plots are.
 //!
 //! Real time by default (`--lockstep`: driven by the plant's clock, deterministic, as fast as the
-//! CPU allows). Each phase ends when the plant has run its ticks (start-up allowance + the
-//! haptic path's lead-in + the path + a tail), so both clock modes end the same way.
+//! CPU allows). The scripted operator follows the bucket (`--pace follow`: the path slows while
+//! the machine lags). Each phase ends when the plant has run its ticks (start-up allowance + the
+//! haptic path's lead-in and path times [`PACED_ALLOWANCE`] + a tail), so both clock modes end
+//! the same way.
 //!
 //! How the figures are made (all from the recording, tick by tick):
 //! - tracking: x_h (the haptic command's `task_position`) − x_m (forward kinematics of the
@@ -48,6 +50,11 @@ const LEAD_IN_S: f64 = 2.0;
 const STARTUP_S: f64 = 1.5;
 /// Rest after the path.
 const TAIL_S: f64 = 1.0;
+/// The scripted operator follows the bucket (`--pace follow`: slower while the machine lags,
+/// the flow limiter's γ < 1 or the soil holding it back), so a phase allows the path this many
+/// times its own duration: (elbow, dig). Measured (lockstep, seed 1): the Elbow's 12 s take
+/// 12.3 s, the dig cycle's 23.5 s take ≈ 35 s (its bucket is held back in the cut).
+const PACED_ALLOWANCE: (f64, f64) = (1.3, 1.7);
 
 #[derive(clap::Args, Debug)]
 pub struct DemoArgs {
@@ -189,7 +196,8 @@ fn run_phase(args: &DemoArgs, phase: &str, machine: &Machine, stop: &StopFlag) -
     // to catch up
     let scripted = ScriptedPath::named(name, LEAD_IN_S, 1);
     let start = scripted.start();
-    let full_ticks = ((STARTUP_S + scripted.duration_s() + TAIL_S) * 1000.0).round() as u64;
+    let allowance = if name == PathName::Dig { PACED_ALLOWANCE.1 } else { PACED_ALLOWANCE.0 };
+    let full_ticks = ((STARTUP_S + allowance * scripted.duration_s() + TAIL_S) * 1000.0).round() as u64;
     let ticks = args.ticks.map_or(full_ticks, |t| t.min(full_ticks));
     let dir = args.run_dir.join(phase);
     let _ = std::fs::remove_dir_all(&dir);
@@ -220,6 +228,8 @@ fn run_phase(args: &DemoArgs, phase: &str, machine: &Machine, stop: &StopFlag) -
             path.into(),
             "--lead-in".into(),
             format!("{LEAD_IN_S}"),
+            "--pace".into(),
+            "follow".into(),
         ],
     )];
     if !args.lockstep {
@@ -466,14 +476,12 @@ fn analyse(recs: &[Recorded], machine: &Machine) -> Analysis {
 fn tracking_note(phase: &str, gamma_active_fraction: f64) -> Option<&'static str> {
     match phase {
         "elbow" if gamma_active_fraction > 0.0 => Some(
-            "the scripted Elbow is played by the clock: its 5 s legs ask more pump flow than the flow limiter leaves, \
-             so while γ < 1 the wrist lags along the path (direction kept); in process, with path time-scaling, \
-             `henre sim run --scenario elbow --json` meets the thesis's 2 cm envelope",
+            "the Elbow's 5 s legs ask more pump flow than the flow limiter leaves; the scripted operator follows \
+             the bucket (`--pace follow`), slowing along the same path while it lags",
         ),
         "dig" => Some(
-            "the scripted dig cycle does not wait for the bucket: in the soil the cut resists it (P_s up to the relief) \
-             and the bucket falls behind its path — the soil's resistance, not a tracking fault; `henre dig` runs the \
-             simulated operator, who feels the force and adapts",
+            "in the cut the soil holds the bucket back (P_s up to the relief); the scripted operator waits for it \
+             in r–z, not in the bucket angle — `henre dig` runs the simulated operator, who feels the force",
         ),
         _ => None,
     }

@@ -7,7 +7,7 @@
 //! then ready for the planner's tick k); in real time it runs on the period boundary.
 //!
 //! Options (after `--deployment FILE [--prefix P] [--clock C]`), over the `[haptic]` section:
-//! `--device scripted --path elbow|arc|dig [--lead-in S] [--cycles N]`,
+//! `--device scripted --path elbow|arc|dig [--lead-in S] [--cycles N] [--pace clock|follow]`,
 //! `--device operator [--seed N] [--skill X] [--aggressiveness X] [--cycles N]`,
 //! `--device udp --bind ADDR --peer ADDR`, `--device gamepad [--js PATH]` (rate mode), `--controller off|half|full`, `--mode position|rate`,
 //! `--point wrist|tip`, `--swing-rate`, `--feedforward`, `--passivity on|off`,
@@ -17,8 +17,8 @@
 //! or the simulated operator has finished). See docs/haptic.md.
 
 use anyhow::Context;
-use henre_haptic::service::{Backend, ServiceOptions};
 use henre_haptic::service::seen_from_truth;
+use henre_haptic::service::{Backend, ServiceOptions};
 use henre_haptic::{HapticConfig, HapticDevice, HapticInterface};
 use henre_machine::Machine;
 use henre_runtime::{Runtime, config_error};
@@ -72,7 +72,6 @@ fn run() -> anyhow::Result<()> {
     let saturated = rt.telemetry.counter("saturated_cycles");
     let damped = rt.telemetry.counter("damped_cycles");
     let period_s = rt.file.period_ns() as f64 * 1e-9;
-    let end_s = backend.duration_s();
     tracing::info!(backend = backend.name(), ?opts.device, controller = ?opts.config.controller, mode = ?opts.config.mode, "haptic");
 
     let mut cycle = rt.cycle()?;
@@ -113,7 +112,7 @@ fn run() -> anyhow::Result<()> {
         damped.set(s.damped_cycles);
         cycle.set_input_faults(s.invalid_samples + s.invalid_feedback);
         cycle.set_state(if iface.is_engaged() { ServiceState::Healthy } else { ServiceState::Syncing });
-        if exit_when_done && (end_s.is_some_and(|e| t_s >= e) || backend.finished()) {
+        if exit_when_done && backend.finished() {
             tracing::info!(t_s, "device finished: stopping");
             rt.stop.set();
         }

@@ -3,7 +3,7 @@
 //! [`Backend`] they select.
 //!
 //! ```text
-//! --device scripted --path elbow|arc|dig [--lead-in S] [--cycles N]
+//! --device scripted --path elbow|arc|dig [--lead-in S] [--cycles N] [--pace clock|follow]
 //! --device operator [--seed N] [--skill X] [--aggressiveness X] [--cycles N]
 //! --device udp --bind ADDR --peer ADDR
 //! --device gamepad [--js /dev/input/js0]          (resolved rate mode; no force display)
@@ -51,6 +51,8 @@ pub struct ScriptedChoice {
     pub path: PathName,
     pub lead_in_s: f64,
     pub cycles: u32,
+    /// `--pace clock` (default) or `follow` ([`crate::device::Pacing`]).
+    pub pacing: crate::device::Pacing,
 }
 
 /// Which backend to open.
@@ -103,6 +105,7 @@ impl ServiceOptions {
         let mut cfg = config.clone();
         let mut device: Option<String> = None;
         let (mut path, mut lead_in, mut cycles) = (None, DEFAULT_LEAD_IN_S, None::<u32>);
+        let mut pacing = crate::device::Pacing::Clock;
         let (mut seed, mut skill, mut aggr) = (None::<u64>, None, None);
         let (mut bind, mut peer) = (None::<SocketAddr>, None::<SocketAddr>);
         let mut summary_out = None;
@@ -130,6 +133,20 @@ impl ServiceOptions {
                             reason: "expected seconds in [0, 600]",
                         });
                     }
+                }
+                "--pace" => {
+                    let v = value(&mut it, "--pace")?;
+                    pacing = match v.as_str() {
+                        "clock" => crate::device::Pacing::Clock,
+                        "follow" => crate::device::Pacing::FOLLOW,
+                        _ => {
+                            return Err(OptionError::Bad {
+                                option: "--pace",
+                                value: v.clone(),
+                                reason: "expected clock or follow",
+                            });
+                        }
+                    };
                 }
                 "--cycles" => {
                     let v = value(&mut it, "--cycles")?;
@@ -221,7 +238,7 @@ impl ServiceOptions {
             Some("scripted") => {
                 let path = path.ok_or(OptionError::Missing("--device scripted: --path"))?;
                 let cycles = cycles.unwrap_or(1);
-                DeviceChoice::Scripted(ScriptedChoice { path, lead_in_s: lead_in, cycles })
+                DeviceChoice::Scripted(ScriptedChoice { path, lead_in_s: lead_in, cycles, pacing })
             }
             Some("operator") => {
                 let mut o = match &cfg.device {
@@ -328,7 +345,7 @@ impl Backend {
         Ok(match choice {
             DeviceChoice::Scripted(s) => {
                 let path = ScriptedPath::named(s.path, s.lead_in_s, s.cycles);
-                Backend::Scripted(ScriptedDevice::from_path(path), Box::new(path))
+                Backend::Scripted(ScriptedDevice::from_path(path).with_pacing(s.pacing), Box::new(path))
             }
             DeviceChoice::Operator(o) => Backend::Operator(Box::new(
                 SimulatedOperator::new(o, &config.mapping).map_err(|e| OptionError::Config(e.to_string()))?,
@@ -350,18 +367,12 @@ impl Backend {
         })
     }
 
-    /// A scripted path's natural end (s): the process may stop after it; `None` otherwise.
-    pub fn duration_s(&self) -> Option<f64> {
-        match self {
-            Backend::Scripted(_, p) => Some(p.duration_s()),
-            _ => None,
-        }
-    }
-
-    /// Whether the backend has nothing more to do (a finished operator).
+    /// Whether the backend has nothing more to do (a finished operator, a scripted path played
+    /// to its end — by its own clock τ when paced).
     pub fn finished(&self) -> bool {
         match self {
             Backend::Operator(o) => o.phase() == crate::operator::DigPhase::Done,
+            Backend::Scripted(d, p) => d.path_time_s() >= p.duration_s(),
             _ => false,
         }
     }
@@ -373,6 +384,7 @@ impl Backend {
                 "backend": "scripted",
                 "path": p.name().as_str(),
                 "duration_s": p.duration_s(),
+                "path_time_s": d.path_time_s(),
                 "max_force_n": d.max_force_n,
             }),
             Backend::Operator(o) => {
@@ -532,9 +544,22 @@ mod tests {
         let o =
             ServiceOptions::parse(&args("--device scripted --path arc --lead-in 1"), &HapticConfig::default()).unwrap();
         let mut b = Backend::open(&o.device, &o.config).unwrap();
-        assert_eq!(b.duration_s(), Some(6.0));
         let s = b.read(3.5);
         assert!(s.valid && s.task_space);
         assert_eq!(s.pose, ScriptedPath::arc(1.0).at(3.5).0);
+        assert!(!b.finished());
+        let _ = b.read(6.0);
+        assert!(b.finished(), "the 1 s lead-in and the 5 s arc are played at 6 s by the clock");
+        // --pace: follow or clock, nothing else
+        let f = ServiceOptions::parse(&args("--device scripted --path elbow --pace follow"), &HapticConfig::default())
+            .unwrap();
+        assert!(matches!(
+            f.device,
+            DeviceChoice::Scripted(ScriptedChoice { pacing: crate::device::Pacing::Follow { .. }, .. })
+        ));
+        let e = ServiceOptions::parse(&args("--device scripted --path elbow --pace lazy"), &HapticConfig::default())
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("--pace") && e.contains("lazy"), "{e}");
     }
 }
