@@ -530,9 +530,10 @@ fn print_phase(r: &PhaseReport) {
     }
     if r.clock == "realtime" && !r.safety_holds.is_empty() {
         println!(
-            "    (each hold stops the machine for the watchdog's settle time while the operator's path goes on, \
-             which shows in the tracking error; holds on a real-time run come from services that missed their \
-             deadlines — a loaded machine, see the deadline misses; `henre demo --lockstep` is not timing-dependent)"
+            "    (each hold stops the machine for the watchdog's settle time; the scripted operator slows its path \
+             meanwhile but does not stop it, which shows in the tracking error; holds on a real-time run come from \
+             services that missed their deadlines — a loaded machine, see the deadline misses; \
+             `henre demo --lockstep` is not timing-dependent)"
         );
     }
     let restarted: Vec<String> = r.restarts.iter().filter(|(_, n)| **n > 0).map(|(s, n)| format!("{s} ×{n}")).collect();
