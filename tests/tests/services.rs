@@ -147,13 +147,7 @@ fn kill_9_of_planner_supervisor_and_haptic_mid_motion_holds_restarts_only_it_and
         // move smoothly
         // (up to the next hold, if a loaded machine adds one: while held the planner follows the
         // measured pose, which is a step of the tracking lag — harmless with the spools neutral)
-        let next_hold = h
-            .probe
-            .log
-            .safety
-            .iter()
-            .find(|r| r.s.header.tick > release_tick && r.s.hold == 1)
-            .map_or(u64::MAX, |r| r.s.header.tick);
+        let next_hold = next_hold_after(&h.probe.log, release_tick);
         let (err, _, n) = command_vs_measured(&h.probe.log, release_tick, (release_tick + 60).min(next_hold));
         assert!(n > 10 || next_hold < release_tick + 60, "{what}: {n} position commands after the release");
         assert!(err < 0.01, "{what}: commanded position {:.1} mm from the measured one after the release", err * 1e3);
@@ -273,6 +267,11 @@ fn demo_in_real_time_runs_the_elbow_and_reports_latency() -> anyhow::Result<()> 
     Ok(())
 }
 
+/// The first tick after `tick` at which the watchdog holds (`u64::MAX` if none).
+fn next_hold_after(log: &henre_system_tests::Log, tick: u64) -> u64 {
+    log.safety.iter().find(|r| r.s.header.tick > tick && r.s.hold == 1).map_or(u64::MAX, |r| r.s.header.tick)
+}
+
 /// Wait for the release after `after_tick`, check that only `victim` was restarted and that motion
 /// resumes without a jump; returns the release tick.
 fn recovered(
@@ -297,13 +296,7 @@ fn recovered(
     }
     h.wait_for_motion(MOTION_TIMEOUT)?;
     h.run_for(Duration::from_millis(500))?;
-    let next_hold = h
-        .probe
-        .log
-        .safety
-        .iter()
-        .find(|r| r.s.header.tick > release_tick && r.s.hold == 1)
-        .map_or(u64::MAX, |r| r.s.header.tick);
+    let next_hold = next_hold_after(&h.probe.log, release_tick);
     let (err, _, _) = command_vs_measured(&h.probe.log, release_tick, (release_tick + 60).min(next_hold));
     let (_, step, _) = command_vs_measured(&h.probe.log, release_tick, (release_tick + 500).min(next_hold));
     assert!(err < 0.01, "{what}: commanded position {:.1} mm from the measured one after the release", err * 1e3);
