@@ -13,47 +13,17 @@
 use henre_closed_loop::scenario::{Controller, RegulatorChoice, ScenarioRequest, run_scenario};
 use henre_machine::Machine;
 use henre_sim_plant::Fidelity;
+mod common;
+
 fn main() {
     let args: Vec<String> = std::env::args().collect();
     let m = Machine::jd47();
     let fidelity = if args.iter().any(|a| a == "reduced") { Fidelity::Reduced } else { Fidelity::Hifi };
     let mut req = ScenarioRequest::new(&args[1], fidelity, Controller::PiLead, RegulatorChoice::Els);
     let mut sup = henre_supervisor::SupervisorConfig::default();
-    for a in args.iter().skip(2) {
-        if let Some(v) = a.strip_prefix("kq=") {
-            sup.compensator.k_q = v.parse().unwrap();
-        }
-        if let Some(v) = a.strip_prefix("wf=") {
-            sup.state_filter.cutoff_hz = v.parse().unwrap();
-        }
-        if a == "nolim" {
-            sup.flow_limiter.enabled = false;
-        }
-        if a == "ponly" {
-            req.controller = Controller::POnly;
-        }
-        if let Some(v) = a.strip_prefix("zeta=") {
-            sup.state_filter.zeta = v.parse().unwrap();
-        }
-        if let Some(v) = a.strip_prefix("kp=") {
-            sup.k_p = v.parse().unwrap();
-        }
-        if let Some(v) = a.strip_prefix("dpfband=") {
-            let (lo, hi) = v.split_once(',').unwrap();
-            sup.overrun_pressure_feedback_band_hz = [lo.parse().unwrap(), hi.parse().unwrap()];
-        }
-        if let Some(v) = a.strip_prefix("dbs=") {
-            sup.dead_band_search_m_s = Some(v.parse().unwrap());
-        }
-        if let Some(v) = a.strip_prefix("dpf=") {
-            sup.overrun_pressure_feedback_m3s_pa = Some(v.parse().unwrap());
-        }
-        if let Some(v) = a.strip_prefix("lff=") {
-            sup.overrun_flow_gain_tau_s = Some(v.parse().unwrap());
-        }
-        if let Some(v) = a.strip_prefix("ovr=") {
-            sup.overrun_gain_schedule_pa = Some(v.parse().unwrap());
-        }
+    common::supervisor_overrides(&args[2..], &mut sup);
+    if args.iter().any(|a| a == "ponly") {
+        req.controller = Controller::POnly;
     }
     req.supervisor = Some(sup);
     let seed = args.iter().find_map(|a| a.strip_prefix("seed=")).map_or(1, |v| v.parse().unwrap());

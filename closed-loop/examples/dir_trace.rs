@@ -1,11 +1,14 @@
 //! Developer tool (issue 5(b)): per-10 ms trace of the boom and stick while a `flow-*` run is
 //! between T0 and T1 — γ, v*_dc, true rates, v_f, Q_cmd, Q_in, spool, P_c, P_r, P_s.
 //! `cargo run -p henre-closed-loop --example dir_trace -- SCENARIO T0 T1 [ovr=PA] [lff=TAU] [dpf=K] [dbs=M_S]
-//! [wf=HZ] [seed=N]` (hifi, PI-lead, ELS). Panics on bad arguments.
+//! [wf=HZ] [seed=N]` and the other overrides of `common::supervisor_overrides` (hifi, PI-lead, ELS).
+//! Panics on bad arguments.
 use henre_closed_loop::chain::ClosedLoop;
 use henre_closed_loop::scenario::{Controller, RegulatorChoice, ScenarioRequest, build};
 use henre_machine::Machine;
 use henre_sim_plant::{Fidelity, NoEnvironment};
+mod common;
+
 fn main() {
     let args: Vec<String> = std::env::args().collect();
     let m = Machine::jd47();
@@ -13,23 +16,7 @@ fn main() {
     let t0: f64 = args[2].parse().unwrap();
     let t1: f64 = args[3].parse().unwrap();
     let mut sup = henre_supervisor::SupervisorConfig::default();
-    for a in args.iter().skip(4) {
-        if let Some(v) = a.strip_prefix("wf=") {
-            sup.state_filter.cutoff_hz = v.parse().unwrap();
-        }
-        if let Some(v) = a.strip_prefix("dbs=") {
-            sup.dead_band_search_m_s = Some(v.parse().unwrap());
-        }
-        if let Some(v) = a.strip_prefix("dpf=") {
-            sup.overrun_pressure_feedback_m3s_pa = Some(v.parse().unwrap());
-        }
-        if let Some(v) = a.strip_prefix("lff=") {
-            sup.overrun_flow_gain_tau_s = Some(v.parse().unwrap());
-        }
-        if let Some(v) = a.strip_prefix("ovr=") {
-            sup.overrun_gain_schedule_pa = Some(v.parse().unwrap());
-        }
-    }
+    common::supervisor_overrides(&args[4..], &mut sup);
     req.supervisor = Some(sup);
     let seed = args.iter().find_map(|a| a.strip_prefix("seed=")).map_or(1, |v| v.parse().unwrap());
     let mut sc = build(&req, &m).unwrap();
