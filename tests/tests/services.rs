@@ -73,18 +73,8 @@ fn kill_9_of_planner_supervisor_and_haptic_mid_motion_holds_restarts_only_it_and
     for victim in [ServiceId::Planner, ServiceId::Supervisor, ServiceId::Haptic] {
         // mid-motion: released and the spools commanded away from neutral
         h.wait_for_motion(MOTION_TIMEOUT)?;
-        let others: Vec<_> = [
-            ServiceId::Watchdog,
-            ServiceId::SimPlant,
-            ServiceId::ValveIo,
-            ServiceId::Supervisor,
-            ServiceId::Planner,
-            ServiceId::Haptic,
-        ]
-        .into_iter()
-        .filter(|s| *s != victim)
-        .map(|s| (s, h.pid(s), h.restarts(s)))
-        .collect();
+        let others: Vec<_> =
+            REAL_SERVICES.into_iter().filter(|s| *s != victim).map(|s| (s, h.pid(s), h.restarts(s))).collect();
         let pid = h.signal(victim, libc::SIGKILL)?;
         let what = format!("kill -9 {}", victim.name());
         h.run_for(Duration::from_millis(400))?;
@@ -272,6 +262,16 @@ fn next_hold_after(log: &henre_system_tests::Log, tick: u64) -> u64 {
     log.safety.iter().find(|r| r.s.header.tick > tick && r.s.hold == 1).map_or(u64::MAX, |r| r.s.header.tick)
 }
 
+/// Every process of `Spec::real_services`.
+const REAL_SERVICES: [ServiceId; 6] = [
+    ServiceId::Watchdog,
+    ServiceId::SimPlant,
+    ServiceId::ValveIo,
+    ServiceId::Supervisor,
+    ServiceId::Planner,
+    ServiceId::Haptic,
+];
+
 /// Wait for the release after `after_tick`, check that only `victim` was restarted and that motion
 /// resumes without a jump; returns the release tick.
 fn recovered(
@@ -312,14 +312,7 @@ fn recovered(
 #[test]
 fn kill_9_of_valve_io_and_of_the_watchdog_on_the_real_system_fails_safe_and_recovers() -> anyhow::Result<()> {
     let mut h = Harness::start("real_kill_vio_wd", Spec::real_services())?;
-    let all = [
-        ServiceId::Watchdog,
-        ServiceId::SimPlant,
-        ServiceId::ValveIo,
-        ServiceId::Supervisor,
-        ServiceId::Planner,
-        ServiceId::Haptic,
-    ];
+    let all = REAL_SERVICES;
     for victim in [ServiceId::ValveIo, ServiceId::Watchdog] {
         h.wait_for_motion(MOTION_TIMEOUT)?;
         let others: Vec<_> = all.into_iter().filter(|s| *s != victim).map(|s| (s, h.pid(s), h.restarts(s))).collect();
